@@ -1,0 +1,13 @@
+"""mjrl: policy gradients (REINFORCE with a baseline) on MuJoCo tasks."""
+
+from mjrl.config import TrainConfig, load_toml
+from mjrl.errors import MjrlError
+from mjrl.registry import make, names, register
+from mjrl.task import State, Task
+from mjrl.train import TrainResult, train
+
+__all__ = [
+    "MjrlError", "State", "Task", "TrainConfig", "TrainResult", "load_toml", "make",
+    "names", "register", "train",
+]
+__version__ = "0.1.0"

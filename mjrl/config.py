@@ -1,0 +1,158 @@
+"""Training configuration: a dataclass with a docstring for every field.
+
+Load from TOML with :func:`load_toml`, override from the command line, save
+into the run directory with :func:`to_toml`. Values are validated; a mistake
+raises `ConfigError` naming the key and the fix. Configs are never ``eval``-ed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from mjrl.errors import ConfigError
+
+
+def _f(default, help: str, **kw):
+    if isinstance(default, list):
+        return field(default_factory=lambda d=default: list(d), metadata={"help": help, **kw})
+    return field(default=default, metadata={"help": help, **kw})
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on. Saved as ``config.toml`` in the run."""
+
+    task: str = _f("cartpole-swingup", "task name (see `mjrl tasks`)")
+    iterations: int = _f(150, "number of policy-gradient iterations")
+    batch_episodes: int = _f(64, "episodes N sampled per iteration")
+    horizon: int = _f(0, "control steps H per episode; 0 = the task's horizon")
+    discount: float = _f(-1.0, "discount gamma in [0, 1]; -1 = the task's discount")
+    seed: int = _f(0, "seed of every random number in the run")
+    lr: float = _f(3e-3, "policy learning rate eta (Adam)")
+    hidden: list = _f([64, 64], "policy hidden layer sizes", item=int)
+    activation: str = _f("tanh", "policy activation: tanh, relu or elu",
+                         choices=("tanh", "relu", "elu"))
+    init_log_std: float = _f(-0.5, "initial log standard deviation of the policy")
+    normalize_obs: bool = _f(True, "normalize observations with running statistics")
+    normalize_advantages: bool = _f(True, "standardize advantages in each batch")
+    max_grad_norm: float = _f(0.0, "clip the policy gradient norm to this; 0 = no clipping")
+    baseline_hidden: list = _f([64, 64], "value baseline hidden layer sizes", item=int)
+    baseline_lr: float = _f(1e-3, "value baseline learning rate (Adam)")
+    baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
+    threads: int = _f(0, "simulator threads; 0 = the cores available")
+    eval_episodes: int = _f(10, "episodes of the deterministic policy evaluated at the end")
+    record_episodes: int = _f(3, "final-policy episodes recorded into episodes.rrd")
+    checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
+
+    def validate(self) -> TrainConfig:
+        def need(ok: bool, key: str, what: str):
+            if not ok:
+                raise ConfigError(f"{key} = {getattr(self, key)!r} is invalid: {what}")
+
+        need(self.iterations >= 1, "iterations", "it must be at least 1")
+        need(self.batch_episodes >= 1, "batch_episodes", "it must be at least 1")
+        need(self.horizon >= 0, "horizon", "it must be at least 1 (or 0 for the task's)")
+        need(self.discount == -1.0 or 0.0 <= self.discount <= 1.0, "discount",
+             "it must lie in [0, 1] (or -1 for the task's)")
+        need(self.lr > 0, "lr", "the learning rate must be positive")
+        need(self.baseline_lr > 0, "baseline_lr", "the learning rate must be positive")
+        need(self.baseline_epochs >= 0, "baseline_epochs", "it must be 0 or more")
+        need(all(h >= 1 for h in self.hidden), "hidden", "layer sizes must be positive")
+        need(all(h >= 1 for h in self.baseline_hidden), "baseline_hidden",
+             "layer sizes must be positive")
+        need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
+        need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
+        need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")
+        need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
+        need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
+        for f in fields(self):
+            choices = f.metadata.get("choices")
+            if choices and getattr(self, f.name) not in choices:
+                raise ConfigError(
+                    f"{f.name} = {getattr(self, f.name)!r} is invalid: choose one of "
+                    + ", ".join(choices)
+                )
+        return self
+
+    def with_overrides(self, values: dict[str, Any], origin: str = "config") -> TrainConfig:
+        """A copy with ``values`` applied, each coerced to the field's type."""
+        by_name = {f.name: f for f in fields(self)}
+        out = {}
+        for key, value in values.items():
+            if key not in by_name:
+                close = difflib.get_close_matches(key, list(by_name), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ConfigError(f"{origin}: unknown config key {key!r}{hint}")
+            out[key] = coerce(by_name[key], value, origin)
+        return dataclasses.replace(self, **out)
+
+
+def coerce(f: dataclasses.Field, value: Any, origin: str = "config") -> Any:
+    """Convert ``value`` to the type of field ``f`` or raise `ConfigError`."""
+    kind = type(f.default) if f.default is not dataclasses.MISSING else list
+    try:
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            if str(value).lower() in ("true", "1", "yes", "on"):
+                return True
+            if str(value).lower() in ("false", "0", "no", "off"):
+                return False
+            raise ValueError
+        if kind is list:
+            item = f.metadata.get("item", int)
+            if isinstance(value, str):
+                value = [v for v in value.replace(",", " ").split() if v]
+            return [item(v) for v in value]
+        if kind is int and isinstance(value, float) and not value.is_integer():
+            raise ValueError
+        if kind in (int, float) and isinstance(value, bool):
+            raise ValueError
+        return kind(value)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}"
+        ) from None
+
+
+def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
+    """Read a TOML file of TrainConfig keys (flat, or under a [train] table)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path} cannot be read: {exc}") from None
+    if isinstance(data.get("train"), dict):
+        data = data["train"]
+    return (base or TrainConfig()).with_overrides(data, origin=str(path))
+
+
+def to_toml(cfg: TrainConfig) -> str:
+    """Serialize as flat TOML that `load_toml` reads back to an equal config."""
+    lines = ["# mjrl training configuration", "[train]"]
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        lines.append(f"# {f.metadata.get('help', '')}")
+        lines.append(f"{f.name} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")

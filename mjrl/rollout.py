@@ -1,0 +1,137 @@
+"""`sample()`: run a policy on a BatchSim for H steps and return `Trajectories`.
+
+One batched torch forward for all N episodes per control step, then one
+native simulator call. Arrays are time-major ``[H, N, ...]``; learning data is
+float32. ``mask[h, n] = 1`` while episode n is running at step h; after a
+termination (or a divergence) the remaining steps are absorbing: masked out
+and costing nothing. Reaching H truncates an episode, it does not terminate it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from mjrl.errors import PluginError
+from mjrl.normalizer import ObsNormalizer
+from mjrl.sim import BatchSim
+
+
+@dataclass
+class Trajectories:
+    """A batch of N episodes of H control steps.
+
+    Attributes:
+        obs: normalized observations the policy saw, ``[H, N, obs_dim]``.
+        raw_obs: observations before normalization, ``[H, N, obs_dim]``.
+        act: sampled actions a_h (before simulator clipping), ``[H, N, act_dim]``.
+        cost: per-step costs c_h, ``[H, N]`` (0 where masked).
+        mask: 1 where the step belongs to the episode, ``[H, N]``.
+        terminated: episodes that reached a terminal state, ``[N]``.
+        diverged: episodes whose physics diverged, ``[N]``.
+        final_obs: normalized observation after the last step, ``[N, obs_dim]``.
+        qpos: generalized positions at steps 0..H, ``[H+1, N, nq]`` (float64).
+        time: simulation time at steps 0..H, ``[H+1, N]``.
+    """
+
+    obs: torch.Tensor
+    raw_obs: torch.Tensor
+    act: torch.Tensor
+    cost: torch.Tensor
+    mask: torch.Tensor
+    terminated: torch.Tensor
+    diverged: torch.Tensor
+    final_obs: torch.Tensor
+    qpos: np.ndarray
+    time: np.ndarray
+
+    @property
+    def horizon(self) -> int:
+        return self.cost.shape[0]
+
+    @property
+    def n(self) -> int:
+        return self.cost.shape[1]
+
+    @property
+    def episode_cost(self) -> torch.Tensor:
+        """Undiscounted total cost c(tau) of each episode, ``[N]``."""
+        return (self.cost * self.mask).sum(0)
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.mask.sum().item())
+
+
+def _checked(name: str, value, shape: tuple, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise PluginError(f"task {name!r}: {what} returned shape {arr.shape}, expected {shape}")
+    return arr
+
+
+def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Generator,
+           generator: torch.Generator | None = None, deterministic: bool = False,
+           horizon: int | None = None) -> Trajectories:
+    """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
+
+    Args:
+        policy: a module with ``act(obs, generator, deterministic)``.
+        sim: the batch simulator; it is reset from ``rng``.
+        normalizer: maps raw observations to the policy's inputs (not updated here).
+        rng: numpy generator for the initial states.
+        generator: torch generator for the action noise.
+    """
+    task = sim.task
+    H = horizon or task.horizon
+    N = sim.n
+    obs_dim, act_dim = task.obs_dim, task.act_dim
+    raw_obs = np.zeros((H, N, obs_dim), dtype=np.float32)
+    obs = torch.zeros((H, N, obs_dim))
+    act = torch.zeros((H, N, act_dim))
+    cost = np.zeros((H, N))
+    mask = np.zeros((H, N), dtype=np.float32)
+    qpos = np.zeros((H + 1, N, task.model.nq))
+    time = np.zeros((H + 1, N))
+    alive = np.ones(N, dtype=bool)
+    terminated = np.zeros(N, dtype=bool)
+
+    state = sim.reset(rng)
+    o = _observe(task, state, N, obs_dim)
+    for h in range(H):
+        qpos[h], time[h] = state.qpos, state.time
+        raw_obs[h] = o
+        obs[h] = normalizer(o)
+        a = policy.act(obs[h], generator=generator, deterministic=deterministic)
+        act[h] = a
+        a_np = a.double().numpy()
+        next_state = sim.step(a_np)
+        c = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,), "cost()")
+        alive &= ~sim.diverged
+        if not np.isfinite(c[alive]).all():
+            raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
+        mask[h] = alive
+        cost[h] = np.where(alive, c, 0.0)
+        done = task.terminal(next_state)
+        if done is not None:
+            done = np.asarray(done, dtype=bool).reshape(N) & alive
+            terminated |= done
+            alive &= ~done
+        state = next_state
+        o = _observe(task, state, N, obs_dim)
+    qpos[H], time[H] = state.qpos, state.time
+    return Trajectories(
+        obs=obs, raw_obs=torch.from_numpy(raw_obs), act=act,
+        cost=torch.from_numpy(cost).float(), mask=torch.from_numpy(mask),
+        terminated=torch.from_numpy(terminated), diverged=torch.from_numpy(sim.diverged.copy()),
+        final_obs=normalizer(o), qpos=qpos, time=time,
+    )
+
+
+def _observe(task, state, n: int, obs_dim: int) -> np.ndarray:
+    o = _checked(task.name, task.observe(state), (n, obs_dim), "observe()")
+    if not np.isfinite(o).all():
+        raise PluginError(f"task {task.name!r}: observe() returned non-finite values")
+    return o

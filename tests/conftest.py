@@ -1,0 +1,24 @@
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture
+def run_mjrl(tmp_path):
+    """Run the installed ``mjrl`` command in a temp dir, as a user would."""
+
+    def run(*args, check=False, timeout=600):
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        proc = subprocess.run([sys.executable, "-m", "mjrl.cli", *map(str, args)],
+                              cwd=tmp_path, capture_output=True, text=True, env=env,
+                              timeout=timeout)
+        if check and proc.returncode != 0:
+            raise AssertionError(f"mjrl {args} failed ({proc.returncode}):\n{proc.stderr}")
+        return proc
+
+    return run

@@ -1,0 +1,1 @@
+"""Rerun recordings of mjrl episodes: MJCF geometry, body poses, costs, actions."""

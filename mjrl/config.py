@@ -45,6 +45,11 @@ class TrainConfig:
     baseline_lr: float = _f(1e-3, "value baseline learning rate (Adam)")
     baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
     threads: int = _f(0, "simulator threads; 0 = the cores available")
+    backend: str = _f("local", "where episodes are sampled: local (this process) or ray "
+                      "(Ray actors; needs mjrl[ray])", choices=("local", "ray"))
+    address: str = _f("", "Ray cluster address for --backend ray (ray start --head prints "
+                      "it); empty = start a local Ray with the cores available")
+    workers: int = _f(0, "Ray actors sampling in parallel; 0 = one per CPU of the cluster")
     eval_episodes: int = _f(10, "episodes of the deterministic policy evaluated at the end")
     record_episodes: int = _f(3, "final-policy episodes recorded into episodes.rrd")
     checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
@@ -67,6 +72,9 @@ class TrainConfig:
              "layer sizes must be positive")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
+        need(self.workers >= 0, "workers", "it must be 0 (one per CPU) or positive")
+        need(not self.address or self.backend == "ray", "address",
+             "a Ray address needs --backend ray")
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")
         need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")

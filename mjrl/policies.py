@@ -74,10 +74,14 @@ class GaussianMLP(nn.Module):
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
-            deterministic: bool = False) -> torch.Tensor:
-        """Sample a ~ pi(. | o), or return mu(o) when ``deterministic``."""
+            deterministic: bool = False, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """Sample a = mu(o) + sigma eps, or return mu(o) when ``deterministic``.
+
+        eps ~ N(0, I) is ``noise`` when given, else drawn from ``generator``.
+        """
         mean = self(obs)
         if deterministic:
             return mean
-        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        if noise is None:
+            noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
         return mean + torch.exp(self.log_std) * noise

@@ -72,9 +72,11 @@ def _checked(name: str, value, shape: tuple, what: str) -> np.ndarray:
     return arr
 
 
-def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Generator,
+def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
+           rng: np.random.Generator | None = None,
            generator: torch.Generator | None = None, deterministic: bool = False,
-           horizon: int | None = None) -> Trajectories:
+           horizon: int | None = None, start=None,
+           noise: torch.Tensor | None = None) -> Trajectories:
     """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
 
     Args:
@@ -83,6 +85,10 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
         normalizer: maps raw observations to the policy's inputs (not updated here).
         rng: numpy generator for the initial states.
         generator: torch generator for the action noise.
+        start: initial `State` of the N episodes; given, ``rng`` is not used.
+        noise: the action noise eps ``[H, N, act_dim]`` (a = mu + sigma eps);
+            given, ``generator`` is not used. `mjrl.samplers.sample_seeded`
+            passes both, drawn per episode (`mjrl.seeding`).
     """
     task = sim.task
     H = horizon or task.horizon
@@ -98,13 +104,14 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
     alive = np.ones(N, dtype=bool)
     terminated = np.zeros(N, dtype=bool)
 
-    state = sim.reset(rng)
+    state = sim.reset(rng) if start is None else sim.set_state(start)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
         qpos[h], time[h] = state.qpos, state.time
         raw_obs[h] = o
         obs[h] = normalizer(o)
-        a = policy.act(obs[h], generator=generator, deterministic=deterministic)
+        eps = None if noise is None else noise[h]
+        a = policy.act(obs[h], generator=generator, deterministic=deterministic, noise=eps)
         act[h] = a
         a_np = a.double().numpy()
         next_state = sim.step(a_np)

@@ -27,6 +27,8 @@ from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.reinforce import update
 from mjrl.rollout import sample
+from mjrl.samplers import make_sampler
+from mjrl.seeding import EpisodeSeeds
 from mjrl.sim import BatchSim, available_cores
 
 MAX_SKIPPED_UPDATES = 5
@@ -123,12 +125,16 @@ def load_learner(path: str | Path) -> Learner:
     return learner
 
 
-def iteration_step(learner: Learner, sim: BatchSim) -> dict:
-    """One REINFORCE iteration; returns its metrics."""
+def iteration_step(learner: Learner, sampler) -> dict:
+    """One REINFORCE iteration; returns its metrics.
+
+    ``sampler`` is a `mjrl.samplers` sampler (local or Ray); episode e of this
+    iteration is seeded by (seed, iteration, e), whichever backend samples it.
+    """
     cfg = learner.config
     t0 = time.perf_counter()
-    traj = sample(learner.policy, sim, learner.normalizer, learner.rng, learner.action_gen,
-                  horizon=learner.horizon)
+    seeds = EpisodeSeeds(cfg.seed, learner.iteration, 0, cfg.batch_episodes)
+    traj = sampler.sample(learner.policy, learner.normalizer, seeds, learner.horizon)
     t_sample = time.perf_counter() - t0
     # Finite-horizon objective: nothing is owed after step H.
     ctg = cost_to_go(traj.cost, traj.mask, learner.discount)
@@ -158,6 +164,7 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
         "explained_variance": ev,
         "sample_seconds": t_sample,
         "iteration_seconds": time.perf_counter() - t0,
+        **getattr(sampler, "last", {}),  # Ray: workers, restarts, transfer bytes, timings
     }
 
 
@@ -219,7 +226,7 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     (run_dir / "config.toml").write_text(to_toml(config))
     threads = config.threads or available_cores()
     torch.set_num_threads(1)  # the simulator's threads own the cores
-    sim = BatchSim(learner.task, config.batch_episodes, nthread=threads)
+    sim = make_sampler(config, learner.task, learner.policy, learner.normalizer, threads)
     result = TrainResult(run_dir, config, learner=learner)
     bar = _progress(config.iterations, progress)
     env_steps, skipped = 0, 0

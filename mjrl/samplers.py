@@ -1,0 +1,51 @@
+"""Where an iteration's N episodes are sampled: in this process, or on Ray.
+
+A sampler has one method, ``sample(policy, normalizer, seeds, horizon) ->
+Trajectories``, and ``close()``. Every sampler draws episode e's initial state
+and action noise from the per-episode seeds of `mjrl.seeding`, so the
+`LocalSampler` and the Ray sampler (`mjrl.distributed.RaySampler`, any number
+of workers) return the same trajectories, bit for bit.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from mjrl.normalizer import ObsNormalizer
+from mjrl.rollout import Trajectories, sample
+from mjrl.seeding import EpisodeSeeds
+from mjrl.sim import BatchSim
+
+
+def sample_seeded(policy, sim: BatchSim, normalizer: ObsNormalizer, seeds: EpisodeSeeds,
+                  horizon: int) -> Trajectories:
+    """Sample the ``seeds.n`` episodes of ``seeds`` on ``sim`` (which has ``seeds.n`` slots)."""
+    start, noise = seeds.draw(sim.task, horizon)
+    return sample(policy, sim, normalizer, start=start, noise=torch.from_numpy(noise),
+                  horizon=horizon)
+
+
+class LocalSampler:
+    """All N episodes in this process, on one `BatchSim` with ``threads`` threads."""
+
+    def __init__(self, task, n: int, threads: int | None = None):
+        self.task, self.n = task, int(n)
+        self.sim = BatchSim(task, self.n, nthread=threads)
+        self.last: dict = {}
+
+    def sample(self, policy, normalizer: ObsNormalizer, seeds: EpisodeSeeds,
+               horizon: int) -> Trajectories:
+        return sample_seeded(policy, self.sim, normalizer, seeds, horizon)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def make_sampler(config, task, policy, normalizer, threads: int | None = None):
+    """The sampler ``config.backend`` names ("local" or "ray")."""
+    if config.backend == "ray":
+        from mjrl.distributed import RaySampler
+
+        return RaySampler(task, config.batch_episodes, policy, normalizer,
+                          workers=config.workers, address=config.address or None)
+    return LocalSampler(task, config.batch_episodes, threads=threads)

@@ -1,0 +1,211 @@
+"""Distributed sampling: per-episode seeds, local vs Ray equality, worker failure.
+
+One local Ray session (``ray.init(num_cpus=2)``) is shared by the module; the
+Ray samplers (actors) are shared too, since starting an actor costs seconds.
+"""
+
+import dataclasses
+import logging
+
+import numpy as np
+import pytest
+import ray
+import torch
+
+from mjrl import registry
+from mjrl.config import TrainConfig
+from mjrl.distributed import RaySampler, concat
+from mjrl.errors import ConfigError
+from mjrl.samplers import LocalSampler
+from mjrl.seeding import EpisodeSeeds
+from mjrl.train import build, iteration_step, train
+
+N, H, ITERS = 8, 15, 3
+
+
+def cfg(**kw):
+    base = dict(task="pendulum-swingup", iterations=ITERS, batch_episodes=N, horizon=H,
+                threads=1, eval_episodes=2, record_episodes=0, baseline_epochs=2)
+    return TrainConfig(**{**base, **kw})
+
+
+class Recording:
+    """Wraps a sampler and keeps every batch it returns."""
+
+    def __init__(self, sampler):
+        self.sampler, self.batches = sampler, []
+
+    def sample(self, *args):
+        traj = self.sampler.sample(*args)
+        self.batches.append(traj)
+        return traj
+
+    @property
+    def last(self):
+        return getattr(self.sampler, "last", {})
+
+
+def run(sampler, iterations=ITERS):
+    learner = build(cfg())
+    rec = Recording(sampler)
+    metrics = [iteration_step(learner, rec) for _ in range(iterations)]
+    return learner, rec.batches, metrics
+
+
+def assert_same_batches(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        for f in dataclasses.fields(x):
+            u, v = getattr(x, f.name), getattr(y, f.name)
+            if isinstance(u, torch.Tensor):
+                assert torch.equal(u, v), f.name
+            else:
+                np.testing.assert_array_equal(u, v, err_msg=f.name)
+
+
+def assert_same_parameters(a, b):
+    for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items(),
+                                 strict=True):
+        assert torch.equal(x, y), name
+    for (name, x), (_, y) in zip(a.baseline.state_dict().items(),
+                                 b.baseline.state_dict().items(), strict=True):
+        assert torch.equal(x, y), name
+    for name in ("mean", "var", "count"):
+        assert torch.equal(getattr(a.normalizer, name), getattr(b.normalizer, name)), name
+
+
+# --- per-episode seeds, no Ray ------------------------------------------------
+
+def test_split_covers_every_episode_once():
+    seeds = EpisodeSeeds(7, 3, 0, 10)
+    for w in (1, 2, 3, 4, 10, 12):
+        shares = seeds.split(w)
+        assert [e for s in shares for e in range(s.start, s.stop)] == list(range(10))
+        assert max(s.n for s in shares) - min(s.n for s in shares) <= 1
+
+
+def test_a_share_draws_the_same_episodes_as_the_whole_batch():
+    task = registry.make("pendulum-swingup")
+    whole, noise = EpisodeSeeds(5, 2, 0, 6).draw(task, H)
+    part, part_noise = EpisodeSeeds(5, 2, 2, 5).draw(task, H)
+    np.testing.assert_array_equal(part.qpos, whole.qpos[2:5])
+    np.testing.assert_array_equal(part.qvel, whole.qvel[2:5])
+    np.testing.assert_array_equal(part_noise, noise[:, 2:5])
+    other, _ = EpisodeSeeds(5, 3, 0, 6).draw(task, H)  # the next iteration differs
+    assert not np.array_equal(other.qpos, whole.qpos)
+
+
+def test_local_shares_concatenate_to_the_whole_batch():
+    learner = build(cfg())
+    task, seeds = learner.task, EpisodeSeeds(0, 0, 0, N)
+    whole = LocalSampler(task, N, threads=1)
+    parts = [LocalSampler(task, s.n, threads=1) for s in seeds.split(2)]
+    try:
+        full = whole.sample(learner.policy, learner.normalizer, seeds, H)
+        joined = concat([p.sample(learner.policy, learner.normalizer, s, H)
+                         for p, s in zip(parts, seeds.split(2), strict=True)])
+    finally:
+        for s in (whole, *parts):
+            s.close()
+    assert_same_batches([full], [joined])
+
+
+# --- Ray ------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ray_session():
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    yield ray
+    if started:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def local_run():
+    learner = build(cfg())
+    sampler = LocalSampler(learner.task, N, threads=1)
+    try:
+        return run(sampler)
+    finally:
+        sampler.close()
+
+
+# Each actor holds one of the 2 CPUs, so at most 2 are alive at once: the tests
+# below run in this order, each closing its actors before the next starts.
+
+def test_train_with_the_ray_backend_matches_local(ray_session, tmp_path):
+    """Through `train()`: config.backend picks the sampler; it uses the running Ray."""
+    local = train(cfg(), tmp_path / "local", progress=False)
+    distributed = train(cfg(backend="ray", workers=2), tmp_path / "ray", progress=False)
+    assert [m["cost_mean"] for m in distributed.metrics] == \
+        [m["cost_mean"] for m in local.metrics]
+    assert all(m["workers"] == 2 for m in distributed.metrics)
+    assert_same_parameters(local.learner, distributed.learner)
+    assert distributed.eval_cost_mean == local.eval_cost_mean
+
+
+def ray_sampler(workers):
+    learner = build(cfg())
+    return RaySampler(learner.task, N, learner.policy, learner.normalizer, workers=workers)
+
+
+def test_ray_with_one_worker_gives_the_local_trajectories_and_parameters(ray_session,
+                                                                          local_run):
+    sampler = ray_sampler(1)
+    try:
+        learner, batches, metrics = run(sampler)
+    finally:
+        sampler.close()
+    assert all(m["workers"] == 1 for m in metrics)
+    local_learner, local_batches, local_metrics = local_run
+    assert_same_batches(local_batches, batches)
+    assert_same_parameters(local_learner, learner)
+
+
+@pytest.fixture(scope="module")
+def two_workers(ray_session):
+    """A RaySampler with 2 actors, reused: each iteration sends fresh weights."""
+    sampler = ray_sampler(2)
+    yield sampler
+    sampler.close()
+
+
+def test_ray_with_two_workers_gives_the_local_trajectories_and_parameters(two_workers,
+                                                                           local_run):
+    learner, batches, metrics = run(two_workers)
+    assert all(m["workers"] == 2 and m["worker_restarts"] == 0 for m in metrics)
+    local_learner, local_batches, local_metrics = local_run
+    assert_same_batches(local_batches, batches)
+    assert_same_parameters(local_learner, learner)
+    assert [m["cost_mean"] for m in metrics] == [m["cost_mean"] for m in local_metrics]
+
+
+def test_more_workers_than_cpus_is_a_config_error(ray_session):
+    learner = build(cfg())
+    with pytest.raises(ConfigError, match="workers = 3 is more than the 2 CPUs"):
+        RaySampler(learner.task, N, learner.policy, learner.normalizer, workers=3)
+
+
+def test_a_killed_worker_is_replaced_and_its_share_resampled(two_workers, local_run):
+    sampler = two_workers
+    killed = []
+
+    def kill_first_actor_once(s):
+        if not killed:
+            killed.append(s.actors[0])
+            ray.kill(s.actors[0])
+
+    sampler.on_dispatch = kill_first_actor_once
+    restarts_before = sampler.restarts
+    try:
+        learner, batches, metrics = run(sampler)
+    finally:
+        sampler.on_dispatch = None
+    assert len(killed) == 1 and sampler.actors[0] is not killed[0]
+    assert sampler.restarts == restarts_before + 1
+    assert metrics[0]["worker_restarts"] == 1 and metrics[1]["worker_restarts"] == 0
+    local_learner, local_batches, _ = local_run
+    assert_same_batches(local_batches, batches)
+    assert_same_parameters(local_learner, learner)

@@ -11,3 +11,8 @@ __all__ = [
     "names", "register", "train",
 ]
 __version__ = "0.1.0"
+
+# Every task is also a gymnasium environment, "mjrl/<task>-v0" (built when made).
+from mjrl import envs as _envs  # noqa: E402
+
+_envs.register_gym_envs()

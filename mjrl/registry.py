@@ -89,7 +89,14 @@ def broken_plugins() -> dict[str, str]:
 
 
 def make(name: str) -> Task:
-    """Instantiate the task registered under ``name``."""
+    """Instantiate the task registered under ``name``.
+
+    Names with a prefix are adapters: ``gym:<id>``, ``dmc:<domain>-<task>``.
+    """
+    if ":" in name:
+        from mjrl import envs
+
+        return envs.make_adapter(name)
     _discover()
     entry = _registry.get(name)
     if entry is None:

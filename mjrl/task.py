@@ -161,6 +161,25 @@ class Task:
         qpos, qvel = self.initial_state(rng, n)
         return forward_states(self.model, qpos, qvel, step=0)
 
+    def make_sim(self, n: int, nthread: int | None = None):
+        """The batch simulator that samples this task: a `BatchSim` of N episodes.
+
+        Adapter tasks (``gym:<id>``, ``dmc:<domain>-<task>``) return an
+        `mjrl.envs.EnvSim` with the same interface instead.
+        """
+        from mjrl.sim import BatchSim
+
+        return BatchSim(self, n, nthread=nthread)
+
+    def benchmark_score(self, episode_cost: np.ndarray, episode_length: np.ndarray):
+        """The mirrored benchmark's score of each episode, ``[N]``, or None.
+
+        ``episode_cost`` and ``episode_length`` are ``[N]``. Mirrors of a
+        published benchmark override this (gymnasium: ``-cost``; dm_control:
+        ``length - cost``), so reports can show the published score.
+        """
+        return None
+
     def info(self) -> dict:
         """Plain-data summary used by ``mjrl tasks`` and the run config."""
         return {

@@ -142,11 +142,13 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
     learner.normalizer.update(traj.raw_obs[traj.mask.bool()].numpy())
     learner.iteration += 1
     ep_cost = traj.episode_cost
+    score = learner.task.benchmark_score(ep_cost.double().numpy(), traj.mask.sum(0).numpy())
     return {
         "iteration": learner.iteration,
         "cost_mean": float(ep_cost.mean()),
         "cost_min": float(ep_cost.min()),
         "cost_max": float(ep_cost.max()),
+        **({} if score is None else {"score_mean": float(np.mean(score))}),
         "episode_length": float(traj.mask.sum(0).mean()),
         "env_steps_iter": traj.env_steps,
         "diverged": int(traj.diverged.sum()),
@@ -165,7 +167,7 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
 def evaluate(learner: Learner, episodes: int, seed: int = 12345, deterministic: bool = True,
              threads: int | None = None):
     """Run the (deterministic) policy for ``episodes``; returns the trajectories."""
-    sim = BatchSim(learner.task, episodes, nthread=threads)
+    sim = learner.task.make_sim(episodes, nthread=threads)
     try:
         return sample(learner.policy, sim, learner.normalizer, np.random.default_rng(seed),
                       torch.Generator().manual_seed(seed), deterministic=deterministic,
@@ -219,7 +221,7 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     (run_dir / "config.toml").write_text(to_toml(config))
     threads = config.threads or available_cores()
     torch.set_num_threads(1)  # the simulator's threads own the cores
-    sim = BatchSim(learner.task, config.batch_episodes, nthread=threads)
+    sim = learner.task.make_sim(config.batch_episodes, nthread=threads)
     result = TrainResult(run_dir, config, learner=learner)
     bar = _progress(config.iterations, progress)
     env_steps, skipped = 0, 0

@@ -5,9 +5,11 @@ Registered through the ``mjrl.tasks`` entry point (``builtin =
 """
 
 from tasks.cartpole import CartpoleSwingup
+from tasks.dmc import DMC_MIRRORS
+from tasks.gym_locomotion import GYM_MIRRORS
 from tasks.pendulum import PendulumSwingup
 
 
 def builtin_tasks():
     """Every built-in Task subclass."""
-    return [PendulumSwingup, CartpoleSwingup]
+    return [PendulumSwingup, CartpoleSwingup, *GYM_MIRRORS, *DMC_MIRRORS]

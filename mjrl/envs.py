@@ -1,0 +1,464 @@
+"""Tasks as gymnasium and dm_env environments, and outside environments as tasks.
+
+Exports (one episode at a time, stepped through the task's own simulator):
+
+* `GymEnv`: a ``gymnasium.Env``. After ``import mjrl`` every registered task
+  is also ``gymnasium.make("mjrl/<task>-v0")``. reward = -cost; an episode
+  ends ``terminated`` when ``task.terminal`` says so (or the physics
+  diverged) and ``truncated`` after the horizon H.
+* `DmEnv`: a ``dm_env.Environment`` with the same reward; discount 0 on
+  termination, 1 otherwise (the horizon truncates).
+
+For a mirrored benchmark, ``info["benchmark_reward"]`` (gymnasium) is the
+published per-step reward (equal to -cost for gymnasium mirrors, 1 - cost for
+dm_control ones).
+
+Adapters (task names with a prefix, resolved by `mjrl.registry.make`):
+
+* ``gym:<id>``: any gymnasium environment with Box observation and action
+  spaces, e.g. ``gym:Pendulum-v1``; cost = -reward, horizon = the id's
+  ``max_episode_steps`` (else 1000).
+* ``dmc:<domain>-<task>``: any dm_control suite task, e.g.
+  ``dmc:cartpole-balance``; cost = 1 - reward (mjrl's dm_control convention,
+  as for the mirrors), observation = the suite's observation dict flattened in
+  its order, horizon = the suite's time limit.
+
+Adapter tasks are sampled by `EnvSim`, which steps N environment instances in
+a Python loop: the same interface as `mjrl.sim.BatchSim`, but slower.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import dm_env
+import gymnasium
+import mujoco
+import numpy as np
+from dm_env import specs
+from gymnasium import spaces
+
+from mjrl import registry
+from mjrl.errors import PluginError, UnknownTaskError
+from mjrl.task import State, Task
+
+GYM_NAMESPACE = "mjrl"
+
+
+def gym_id(task_name: str) -> str:
+    """The gymnasium id of a registered task: ``mjrl/<task>-v0``."""
+    return f"{GYM_NAMESPACE}/{task_name}-v0"
+
+
+def register_gym_envs() -> list[str]:
+    """Register every known task with gymnasium (idempotent); returns the ids.
+
+    Called on ``import mjrl``. Call it again after registering tasks later
+    (``mjrl.register``) to make them available to ``gymnasium.make`` too. The
+    task itself is built only when the environment is made.
+    """
+    ids = []
+    for entry in registry.entries():
+        env_id = gym_id(entry.name)
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point="mjrl.envs:GymEnv",
+                               kwargs={"task": entry.name},
+                               max_episode_steps=entry.cls.horizon)
+        ids.append(env_id)
+    return ids
+
+
+def _as_task(task: str | Task) -> Task:
+    return registry.make(task) if isinstance(task, str) else task
+
+
+class _Episode:
+    """One episode of a task on a single-episode simulator (N = 1)."""
+
+    def __init__(self, task: Task):
+        self.task = task
+        self.sim = None
+        self.state = None
+        self.h = 0
+
+    def reset(self, rng: np.random.Generator) -> np.ndarray:
+        if self.sim is None:
+            self.sim = self.task.make_sim(1, nthread=1)
+        self.state = self.sim.reset(rng)
+        self.h = 0
+        return self.observation()
+
+    def observation(self) -> np.ndarray:
+        return np.array(self.task.observe(self.state)[0], dtype=np.float64)
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Returns ``(obs, cost, terminated, truncated, info)``."""
+        task = self.task
+        a = np.asarray(action, dtype=np.float64)
+        if a.size != task.act_dim:
+            raise ValueError(f"task {task.name!r} takes actions of size {task.act_dim}, "
+                             f"got shape {a.shape}")
+        a = a.reshape(1, task.act_dim)
+        next_state = self.sim.step(a)
+        cost = float(np.asarray(task.transition_cost(self.state, a, next_state))[0])
+        done = task.terminal(next_state)
+        diverged = bool(self.sim.diverged[0])
+        terminated = diverged or (done is not None and bool(np.asarray(done)[0]))
+        self.state = next_state
+        self.h += 1
+        info = {"cost": cost, "diverged": diverged}
+        score = task.benchmark_score(np.array([cost]), np.array([1]))
+        if score is not None:
+            info["benchmark_reward"] = float(score[0])
+        return self.observation(), cost, terminated, self.h >= task.horizon, info
+
+    def close(self) -> None:
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
+
+
+class GymEnv(gymnasium.Env):
+    """A task as a gymnasium environment (one episode at a time).
+
+    Args:
+        task: a registered task name or a `Task` instance.
+
+    observation_space: Box(-inf, inf, (obs_dim,), float64); action_space: the
+    actuator ctrlrange as a float32 Box (actions outside it are clamped by
+    MuJoCo, and the cost sees them unclipped, as in the task).
+    reward = -cost(x_h, a_h, x_{h+1}).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str | Task, render_mode: str | None = None):
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; record episodes "
+                             "to rerun with `mjrl train` / viz.recorder instead")
+        self.task = _as_task(task)
+        self._episode = _Episode(self.task)
+        low, high = self.task.action_bounds
+        self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                       dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.task.obs_dim,), np.float64)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        return self._episode.reset(self.np_random), {}
+
+    def step(self, action):
+        if self._episode.state is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        obs, cost, terminated, truncated, info = self._episode.step(action)
+        return obs, -cost, terminated, truncated, info
+
+    def close(self):
+        self._episode.close()
+
+
+class DmEnv(dm_env.Environment):
+    """A task as a ``dm_env.Environment`` (one episode at a time).
+
+    Args:
+        task: a registered task name or a `Task` instance.
+        seed: seed of the initial states (None: fresh entropy).
+
+    reward = -cost; discount = 0 on termination, else 1; the episode is LAST
+    after the horizon H. ``step`` on a fresh env or after LAST starts a new
+    episode and ignores the action, as the dm_env contract asks.
+    """
+
+    def __init__(self, task: str | Task, seed: int | None = None):
+        self.task = _as_task(task)
+        self._episode = _Episode(self.task)
+        self._rng = np.random.default_rng(seed)
+        self._reset_next = True
+
+    def reset(self) -> dm_env.TimeStep:
+        self._reset_next = False
+        return dm_env.restart(self._episode.reset(self._rng))
+
+    def step(self, action) -> dm_env.TimeStep:
+        if self._reset_next:
+            return self.reset()
+        obs, cost, terminated, truncated, _ = self._episode.step(action)
+        if terminated:
+            self._reset_next = True
+            return dm_env.termination(-cost, obs)
+        if truncated:
+            self._reset_next = True
+            return dm_env.truncation(-cost, obs)
+        return dm_env.transition(-cost, obs)
+
+    def observation_spec(self) -> specs.Array:
+        return specs.Array((self.task.obs_dim,), np.float64, name="observation")
+
+    def action_spec(self) -> specs.Array:
+        low, high = self.task.action_bounds
+        if np.isfinite(low).all() and np.isfinite(high).all():
+            return specs.BoundedArray((self.task.act_dim,), np.float64, low, high, name="action")
+        return specs.Array((self.task.act_dim,), np.float64, name="action")
+
+    def close(self) -> None:
+        self._episode.close()
+
+
+# --- adapters: outside environments as tasks --------------------------------------
+
+
+@dataclass
+class EnvState(State):
+    """A `State` of N external environments, with what they returned.
+
+    Attributes (beyond `State`'s; qpos/qvel are the MuJoCo state when the env
+    has one, else empty):
+        obs: the environments' observations, flattened, ``[N, obs_dim]``.
+        step_cost: cost of the step that led here (0 after reset), ``[N]``.
+        done: episodes that have ended (terminated, or truncated by the env), ``[N]``.
+    """
+
+    obs: np.ndarray | None = None
+    step_cost: np.ndarray | None = None
+    done: np.ndarray | None = None
+
+
+class AdapterTask(Task):
+    """An outside environment seen as a task; its episodes run in `EnvSim`.
+
+    Subclasses implement ``new_env()``, ``env_reset(env, seed) -> obs`` and
+    ``env_step(env, action) -> (obs, cost, done)``, and set ``name``,
+    ``horizon``, ``model``, ``obs_dim``, ``_dt`` and ``_bounds`` in ``__init__``.
+    """
+
+    discount = 0.99
+
+    @property
+    def dt(self) -> float:
+        return self._dt
+
+    @property
+    def act_dim(self) -> int:
+        return int(self._bounds[0].shape[0])
+
+    @property
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds
+
+    def make_sim(self, n: int, nthread: int | None = None) -> EnvSim:
+        return EnvSim(self, n)
+
+    def initial_state(self, rng, n):
+        raise PluginError(f"task {self.name!r} is an adapter: the environment samples its own "
+                          "initial states; sample it with task.make_sim(n).reset(rng)")
+
+    def observe(self, state: EnvState) -> np.ndarray:
+        return state.obs
+
+    def transition_cost(self, state, action, next_state: EnvState) -> np.ndarray:
+        return next_state.step_cost
+
+    def terminal(self, state: EnvState) -> np.ndarray:
+        return state.done
+
+    def physics(self, env) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """``(qpos, qvel, time)`` of a MuJoCo-based env, or None."""
+        return None
+
+
+def _empty_model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string("<mujoco/>")
+
+
+class GymAdapter(AdapterTask):
+    """``gym:<id>``: a gymnasium environment with Box spaces; cost = -reward.
+
+    Actions are clipped to the action space before the env sees them.
+    """
+
+    def __init__(self, env_id: str):
+        self.env_id = env_id
+        self.name = f"gym:{env_id}"
+        try:
+            spec = gymnasium.spec(env_id)
+            probe = self.new_env()
+        except gymnasium.error.Error as exc:
+            raise UnknownTaskError(f"task {self.name!r}: gymnasium cannot make {env_id!r}: "
+                                   f"{exc}") from None
+        obs_space, act_space = probe.observation_space, probe.action_space
+        if not (isinstance(obs_space, spaces.Box) and isinstance(act_space, spaces.Box)
+                and len(act_space.shape) == 1):
+            probe.close()
+            raise PluginError(f"task {self.name!r}: mjrl needs Box observation and 1-D Box "
+                              f"action spaces, but {env_id} has {obs_space} and {act_space}")
+        self.horizon = int(spec.max_episode_steps or 1000)
+        self.obs_dim = int(np.prod(obs_space.shape))
+        self._bounds = (act_space.low.astype(np.float64), act_space.high.astype(np.float64))
+        self._act_dtype = act_space.dtype
+        u = probe.unwrapped
+        model = getattr(u, "model", None)
+        self.model = model if isinstance(model, mujoco.MjModel) else _empty_model()
+        fps = probe.metadata.get("render_fps")
+        self._dt = float(getattr(u, "dt", None) or (1.0 / fps if fps else 1.0))
+        self.description = f"gymnasium {env_id} (adapter)"
+        probe.close()
+
+    def new_env(self):
+        # mjrl owns the horizon, so gymnasium's TimeLimit is left off.
+        return gymnasium.make(self.env_id, max_episode_steps=-1)
+
+    def env_reset(self, env, seed: int) -> np.ndarray:
+        obs, _ = env.reset(seed=seed)
+        return np.asarray(obs, dtype=np.float64).ravel()
+
+    def env_step(self, env, action: np.ndarray):
+        a = np.clip(action, *self._bounds).astype(self._act_dtype)
+        obs, reward, terminated, truncated, _ = env.step(a)
+        return np.asarray(obs, dtype=np.float64).ravel(), -float(reward), terminated or truncated
+
+    def physics(self, env):
+        u = env.unwrapped
+        data = getattr(u, "data", None)
+        if isinstance(data, mujoco.MjData):
+            return data.qpos, data.qvel, data.time
+        return None
+
+
+class DmcAdapter(AdapterTask):
+    """``dmc:<domain>-<task>``: a dm_control suite task; cost = 1 - reward."""
+
+    def __init__(self, domain: str, task_name: str):
+        from dm_control import suite
+
+        self.name = f"dmc:{domain}-{task_name}"
+        if (domain, task_name) not in suite.ALL_TASKS:
+            known = ", ".join(f"dmc:{d}-{t}" for d, t in suite.ALL_TASKS)
+            raise UnknownTaskError(f"unknown dm_control suite task {self.name!r}; "
+                                   f"the suite has: {known}")
+        self.domain, self.task_name = domain, task_name
+        probe = suite.load(domain, task_name)
+        limit = probe._step_limit  # the suite's time limit / control timestep
+        self.horizon = int(round(limit)) if np.isfinite(limit) else 1000
+        self._dt = float(probe.control_timestep())
+        spec = probe.action_spec()
+        self._bounds = (np.broadcast_to(spec.minimum, spec.shape).astype(np.float64),
+                        np.broadcast_to(spec.maximum, spec.shape).astype(np.float64))
+        self.obs_dim = int(sum(np.prod(s.shape) for s in probe.observation_spec().values()))
+        self.model = probe.physics.model.ptr
+        self.description = f"dm_control {domain}-{task_name} (adapter)"
+        probe.close()
+
+    def new_env(self):
+        from dm_control import suite
+
+        # mjrl owns the horizon, so the suite's time limit is lifted.
+        return suite.load(self.domain, self.task_name,
+                          task_kwargs={"time_limit": float("inf")})
+
+    @staticmethod
+    def _flat(obs) -> np.ndarray:
+        return np.concatenate([np.asarray(v, dtype=np.float64).ravel() for v in obs.values()])
+
+    def env_reset(self, env, seed: int) -> np.ndarray:
+        env.task.random.seed(seed)
+        return self._flat(env.reset().observation)
+
+    def env_step(self, env, action: np.ndarray):
+        from dm_control.rl.control import PhysicsError
+
+        try:
+            ts = env.step(action)
+        except PhysicsError:  # diverged: EnvSim flags non-finite values
+            return np.full(self.obs_dim, np.nan), np.nan, True
+        return self._flat(ts.observation), 1.0 - float(ts.reward), ts.last()
+
+    def physics(self, env):
+        d = env.physics.data
+        return d.qpos, d.qvel, float(d.time)
+
+
+def make_adapter(name: str) -> AdapterTask:
+    """Resolve ``gym:<id>`` or ``dmc:<domain>-<task>`` to an adapter task."""
+    prefix, _, rest = name.partition(":")
+    if prefix == "gym" and rest:
+        return GymAdapter(rest)
+    if prefix == "dmc" and "-" in rest:
+        domain, _, task_name = rest.partition("-")
+        return DmcAdapter(domain, task_name)
+    raise UnknownTaskError(f"unknown task {name!r}: adapter names are gym:<gymnasium id> "
+                           "(e.g. gym:Pendulum-v1) or dmc:<domain>-<task> "
+                           "(e.g. dmc:cartpole-balance)")
+
+
+class EnvSim:
+    """N instances of an adapter's environment, stepped in a Python loop.
+
+    The interface of `mjrl.sim.BatchSim` (``n``, ``task``, ``reset(rng)``,
+    ``step(action)``, ``diverged``, ``close()``) for environments that are not
+    a plain MuJoCo model. An episode that ends (terminates, or is truncated by
+    the env itself) is frozen: it is not stepped again and stays ``done``
+    until the next reset. An episode whose observation or reward turns
+    non-finite is flagged ``diverged`` and frozen at its last good state.
+    """
+
+    def __init__(self, task: AdapterTask, n: int):
+        self.task = task
+        self.n = int(n)
+        self.envs = [task.new_env() for _ in range(self.n)]
+        self.diverged = np.zeros(self.n, dtype=bool)
+        self.step_index = 0
+        nq, nv = task.model.nq, task.model.nv
+        self._qpos = np.zeros((self.n, nq))
+        self._qvel = np.zeros((self.n, nv))
+        self._time = np.zeros(self.n)
+        self._obs = np.zeros((self.n, task.obs_dim))
+        self._cost = np.zeros(self.n)
+        self._done = np.zeros(self.n, dtype=bool)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+        self.envs = []
+
+    def _read_physics(self, i: int) -> None:
+        phys = self.task.physics(self.envs[i])
+        if phys is None:
+            self._time[i] = self.step_index * self.task.dt
+        else:
+            self._qpos[i], self._qvel[i], self._time[i] = phys
+
+    def reset(self, rng: np.random.Generator) -> EnvState:
+        """Reset every env with a seed drawn from ``rng``."""
+        seeds = rng.integers(0, 2**31 - 1, size=self.n)
+        self.step_index = 0
+        self.diverged[:] = False
+        self._done[:] = False
+        self._cost[:] = 0.0
+        for i, env in enumerate(self.envs):
+            self._obs[i] = self.task.env_reset(env, int(seeds[i]))
+            self._read_physics(i)
+        return self.state()
+
+    def step(self, action: np.ndarray) -> EnvState:
+        """Apply ``action[i]`` ([N, act_dim]) to every running env."""
+        action = np.asarray(action, dtype=np.float64)
+        self.step_index += 1
+        for i, env in enumerate(self.envs):
+            if self._done[i] or self.diverged[i]:
+                self._cost[i] = 0.0
+                continue
+            obs, cost, done = self.task.env_step(env, action[i])
+            if not (np.isfinite(obs).all() and np.isfinite(cost)):
+                self.diverged[i] = True
+                self._cost[i] = 0.0
+                continue
+            self._obs[i], self._cost[i], self._done[i] = obs, cost, done
+            self._read_physics(i)
+        return self.state()
+
+    def state(self) -> EnvState:
+        return EnvState(
+            qpos=self._qpos.copy(), qvel=self._qvel.copy(), act=np.zeros((self.n, 0)),
+            sensordata=np.zeros((self.n, 0)), time=self._time.copy(), step=self.step_index,
+            obs=self._obs.copy(), step_cost=self._cost.copy(), done=self._done.copy(),
+        )

@@ -85,6 +85,9 @@ def cmd_train(args) -> int:
           f"{last['wall_seconds']:.0f} s)")
     print(f"deterministic policy over {cfg.eval_episodes} episodes: "
           f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}")
+    if "score_mean" in last:
+        print(f"{result.learner.task.benchmark} score (mean episode return): "
+              f"last iteration {last['score_mean']:.3f}")
     return 0
 
 
@@ -99,6 +102,10 @@ def cmd_eval(args) -> int:
     print(f"{learner.task.name}: deterministic policy (iteration {learner.iteration}) over "
           f"{args.episodes} episodes: episode cost {float(cost.mean()):.3f} "
           f"+- {float(cost.std(unbiased=False)):.3f} (mean +- std)")
+    score = learner.task.benchmark_score(cost.double().numpy(), traj.mask.sum(0).numpy())
+    if score is not None:
+        print(f"{learner.task.benchmark} score (episode return): {float(score.mean()):.3f} "
+              f"+- {float(score.std()):.3f}")
     return 0
 
 

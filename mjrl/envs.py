@@ -300,12 +300,17 @@ class GymAdapter(AdapterTask):
         self.model = model if isinstance(model, mujoco.MjModel) else _empty_model()
         fps = probe.metadata.get("render_fps")
         self._dt = float(getattr(u, "dt", None) or (1.0 / fps if fps else 1.0))
+        self.benchmark = f"gymnasium {env_id}"
         self.description = f"gymnasium {env_id} (adapter)"
         probe.close()
 
     def new_env(self):
         # mjrl owns the horizon, so gymnasium's TimeLimit is left off.
         return gymnasium.make(self.env_id, max_episode_steps=-1)
+
+    def benchmark_score(self, episode_cost, episode_length):
+        """gymnasium's episode return: -(episode cost), ``[N]``."""
+        return -np.asarray(episode_cost, dtype=np.float64)
 
     def env_reset(self, env, seed: int) -> np.ndarray:
         obs, _ = env.reset(seed=seed)
@@ -345,6 +350,7 @@ class DmcAdapter(AdapterTask):
                         np.broadcast_to(spec.maximum, spec.shape).astype(np.float64))
         self.obs_dim = int(sum(np.prod(s.shape) for s in probe.observation_spec().values()))
         self.model = probe.physics.model.ptr
+        self.benchmark = f"dm_control {domain}-{task_name}"
         self.description = f"dm_control {domain}-{task_name} (adapter)"
         probe.close()
 
@@ -354,6 +360,10 @@ class DmcAdapter(AdapterTask):
         # mjrl owns the horizon, so the suite's time limit is lifted.
         return suite.load(self.domain, self.task_name,
                           task_kwargs={"time_limit": float("inf")})
+
+    def benchmark_score(self, episode_cost, episode_length):
+        """dm_control's episode return, ``sum_h (1 - c_h) = length - cost``, ``[N]``."""
+        return np.asarray(episode_length, dtype=np.float64) - np.asarray(episode_cost)
 
     @staticmethod
     def _flat(obs) -> np.ndarray:

@@ -14,10 +14,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from scipy import stats
 
 import mjrl
 from mjrl import registry
+from mjrl.normalizer import ObsNormalizer
+from mjrl.rollout import sample
 from mjrl.sim import BatchSim
 from mjrl.task import forward_states
 
@@ -124,6 +127,49 @@ def test_gym_reset_noise_distribution_is_batched_and_seeded():
     hop = registry.make("hopper").initial_batch(np.random.default_rng(5), 4000)
     np.testing.assert_allclose(hop.qpos.mean(0), [0, 1.25, 0, 0, 0, 0], atol=5e-4)
     np.testing.assert_allclose(hop.qvel.std(0), 5e-3 / np.sqrt(3), rtol=0.05)
+
+
+class _Replay:
+    """A stand-in policy that plays a fixed action sequence (one episode)."""
+
+    def __init__(self, actions: np.ndarray):
+        self.actions, self.h = actions, 0
+
+    def act(self, obs, generator=None, deterministic=False):
+        self.h += 1
+        return torch.from_numpy(self.actions[self.h - 1][None]).float()
+
+
+@pytest.mark.parametrize("name,env_id", [("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5")])
+def test_sampling_path_reproduces_a_gymnasium_episode(name, env_id):
+    """rollout.sample on the mirror, from gymnasium's reset(seed) state, until it falls.
+
+    Free-running, so only short (falling) episodes stay equal; the costs are
+    compared at float32 precision because Trajectories stores them as float32.
+    """
+    task = registry.make(name)
+    H, seed = 100, 0
+    actions = np.random.default_rng(seed).uniform(-1, 1, (H, task.act_dim))
+    actions = actions.astype(np.float32).astype(np.float64)
+    sim = task.make_sim(1, nthread=1)
+    traj = sample(_Replay(actions), sim, ObsNormalizer(task.obs_dim, enabled=False),
+                  np.random.default_rng(seed), horizon=H)
+    sim.close()
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=seed)
+    np.testing.assert_array_equal(traj.raw_obs[0, 0].numpy(), obs.astype(np.float32))
+    costs = []
+    for a in actions:
+        _, reward, terminated, _, info = env.step(a)
+        costs.append(-reward)
+        if terminated:
+            break
+    assert terminated and info["reward_survive"] == 0.0  # v5: no healthy reward at the end
+    length = int(traj.mask[:, 0].sum())
+    assert bool(traj.terminated[0]) and length == len(costs) < H
+    np.testing.assert_allclose(traj.cost[:length, 0].double().numpy(), costs, rtol=1e-6,
+                               atol=1e-6)
+    assert (traj.cost[length:, 0] == 0).all()
 
 
 def test_gym_benchmark_score_is_the_return():

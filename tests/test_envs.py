@@ -7,6 +7,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from absl.testing import absltest
 from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
@@ -15,6 +16,7 @@ import mjrl
 from mjrl import registry
 from mjrl.envs import DmEnv, EnvSim, GymEnv
 from mjrl.errors import PluginError, UnknownTaskError
+from mjrl.train import evaluate, load_learner
 
 # --- gymnasium export -----------------------------------------------------------
 
@@ -183,6 +185,7 @@ def test_adapter_trains_through_the_cli(run_mjrl, tmp_path, name):
     assert [m["iteration"] for m in metrics] == [1, 2]
     assert all(m["env_steps_iter"] == 3 * 15 and np.isfinite(m["cost_mean"]) for m in metrics)
     assert (tmp_path / "run" / "episodes.rrd").stat().st_size > 0
-    if name.startswith("dmc:"):  # the checkpoint of an adapter task reloads
-        proc = run_mjrl("eval", "run", "--episodes", "2", check=True)
-        assert name in proc.stdout and "episode return" in proc.stdout
+    learner = load_learner(tmp_path / "run")  # the checkpoint of an adapter task reloads
+    assert learner.task.name == name and learner.iteration == 2
+    traj = evaluate(learner, 2)
+    assert traj.cost.shape == (learner.horizon, 2) == (15, 2) and torch.isfinite(traj.cost).all()

@@ -288,3 +288,28 @@ def test_dmc_benchmark_score_is_the_return():
     task = registry.make("dmc-pendulum-swingup")
     # 1000 steps at cost 1 except 250 at cost 0: dm_control return 250.
     assert task.benchmark_score(np.array([750.0]), np.array([1000]))[0] == 250.0
+
+
+MIRROR_NAMES = [name for name, _ in GYM_MIRRORS] + [name for name, _, _ in DMC_MIRRORS]
+
+
+@pytest.mark.parametrize("name", MIRROR_NAMES)
+def test_mirror_random_actions_and_seeded_reset(name):
+    task = registry.make(name)
+    a = task.initial_batch(np.random.default_rng(9), 5)
+    b = task.initial_batch(np.random.default_rng(9), 5)
+    c = task.initial_batch(np.random.default_rng(10), 5)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.qvel, b.qvel)
+    assert not np.allclose(a.qpos, c.qpos)
+    sim = BatchSim(task, 5, nthread=1)
+    state = sim.set_state(a)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        action = rng.uniform(-1, 1, (5, task.act_dim))
+        nxt = sim.step(action)
+        obs, cost = task.observe(nxt), task.transition_cost(state, action, nxt)
+        assert obs.shape == (5, task.obs_dim) and cost.shape == (5,)
+        assert np.isfinite(obs).all() and np.isfinite(cost).all()
+        state = nxt
+    sim.close()

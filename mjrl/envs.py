@@ -265,6 +265,26 @@ class AdapterTask(Task):
         """``(qpos, qvel, time)`` of a MuJoCo-based env, or None."""
         return None
 
+    def validate(self, n: int = 2) -> AdapterTask:
+        """Check the adapter on ``n`` env instances: reset, one random in-bounds step,
+        finite observations ``[n, obs_dim]`` and costs ``[n]``. Raises `PluginError`."""
+        sim = self.make_sim(n)
+        try:
+            rng = np.random.default_rng(0)
+            state = sim.reset(rng)
+            low, high = self.action_bounds
+            action = rng.uniform(np.maximum(low, -1.0), np.minimum(high, 1.0), (n, self.act_dim))
+            nxt = sim.step(action)
+            for what, value, shape in (("observation", self.observe(state), (n, self.obs_dim)),
+                                       ("observation", self.observe(nxt), (n, self.obs_dim)),
+                                       ("cost", self.transition_cost(state, action, nxt), (n,))):
+                if value.shape != shape or not np.isfinite(value).all():
+                    raise PluginError(f"task {self.name!r}: the env's {what} is not a finite "
+                                      f"array of shape {shape} (got {value.shape})")
+        finally:
+            sim.close()
+        return self
+
 
 def _empty_model() -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string("<mujoco/>")
@@ -387,17 +407,41 @@ class DmcAdapter(AdapterTask):
         return d.qpos, d.qvel, float(d.time)
 
 
+def make_gym_adapter(env_id: str) -> GymAdapter:
+    """``gym:<env_id>``."""
+    if not env_id:
+        raise UnknownTaskError("task 'gym:' names no environment; use gym:<gymnasium id>, "
+                               "e.g. gym:Pendulum-v1")
+    return GymAdapter(env_id)
+
+
+def make_dmc_adapter(domain_task: str) -> DmcAdapter:
+    """``dmc:<domain>-<task>``."""
+    domain, sep, task_name = domain_task.partition("-")
+    if not sep:
+        raise UnknownTaskError(f"task 'dmc:{domain_task}' is not dmc:<domain>-<task>, "
+                               "e.g. dmc:cartpole-balance")
+    return DmcAdapter(domain, task_name)
+
+
+ADAPTERS = {"gym": make_gym_adapter, "dmc": make_dmc_adapter}
+
+
 def make_adapter(name: str) -> AdapterTask:
     """Resolve ``gym:<id>`` or ``dmc:<domain>-<task>`` to an adapter task."""
     prefix, _, rest = name.partition(":")
-    if prefix == "gym" and rest:
-        return GymAdapter(rest)
-    if prefix == "dmc" and "-" in rest:
-        domain, _, task_name = rest.partition("-")
-        return DmcAdapter(domain, task_name)
+    if prefix in ADAPTERS:
+        return ADAPTERS[prefix](rest)
     raise UnknownTaskError(f"unknown task {name!r}: adapter names are gym:<gymnasium id> "
                            "(e.g. gym:Pendulum-v1) or dmc:<domain>-<task> "
                            "(e.g. dmc:cartpole-balance)")
+
+
+# A registry with a prefix API (the `tasks` branch's register_prefix) resolves
+# the adapters itself; otherwise registry.make calls make_adapter directly.
+if hasattr(registry, "register_prefix"):
+    for _prefix, _factory in ADAPTERS.items():
+        registry.register_prefix(_prefix, _factory)
 
 
 class EnvSim:
@@ -430,6 +474,12 @@ class EnvSim:
             env.close()
         self.envs = []
 
+    def _checked(self, obs: np.ndarray) -> np.ndarray:
+        if obs.shape != (self.task.obs_dim,):
+            raise PluginError(f"task {self.task.name!r}: the env returned an observation of "
+                              f"shape {obs.shape}, expected ({self.task.obs_dim},)")
+        return obs
+
     def _read_physics(self, i: int) -> None:
         phys = self.task.physics(self.envs[i])
         if phys is None:
@@ -445,7 +495,7 @@ class EnvSim:
         self._done[:] = False
         self._cost[:] = 0.0
         for i, env in enumerate(self.envs):
-            self._obs[i] = self.task.env_reset(env, int(seeds[i]))
+            self._obs[i] = self._checked(self.task.env_reset(env, int(seeds[i])))
             self._read_physics(i)
         return self.state()
 
@@ -462,7 +512,7 @@ class EnvSim:
                 self.diverged[i] = True
                 self._cost[i] = 0.0
                 continue
-            self._obs[i], self._cost[i], self._done[i] = obs, cost, done
+            self._obs[i], self._cost[i], self._done[i] = self._checked(obs), cost, done
             self._read_physics(i)
         return self.state()
 

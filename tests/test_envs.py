@@ -189,3 +189,13 @@ def test_adapter_trains_through_the_cli(run_mjrl, tmp_path, name):
     assert learner.task.name == name and learner.iteration == 2
     traj = evaluate(learner, 2)
     assert traj.cost.shape == (learner.horizon, 2) == (15, 2) and torch.isfinite(traj.cost).all()
+
+
+def test_adapter_validate_checks_the_env():
+    task = registry.make("gym:Pendulum-v1")
+    assert task.validate() is task
+    task.obs_dim = 4  # a wrong declared size is caught
+    with pytest.raises(PluginError, match=r"shape \(3,\), expected \(4,\)"):
+        task.validate()
+    with pytest.raises(UnknownTaskError, match="dmc:<domain>-<task>"):
+        registry.make("dmc:cartpole")

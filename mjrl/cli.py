@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 from mjrl.config import TrainConfig, coerce, load_toml
 from mjrl.errors import ConfigError, MjrlError
@@ -21,6 +22,8 @@ class _Parser(argparse.ArgumentParser):
 def _add_config_flags(p: argparse.ArgumentParser) -> None:
     defaults = TrainConfig()
     for f in fields(TrainConfig):
+        if f.name == "task_options":  # given as repeatable --task-option KEY=VALUE
+            continue
         flag = "--" + f.name.replace("_", "-")
         default = getattr(defaults, f.name)
         help_text = f"{f.metadata.get('help', '')} (default: {default})"
@@ -45,6 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", help="run directory (default: runs/<task>-<timestamp>)")
     t.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--task-option", dest="task_option", action="append", metavar="KEY=VALUE",
+                   help="task option, repeatable: obs=task|full|positions, obs_noise=S, "
+                   "actuator_failure=P, process_noise=S, randomize.mass|damping|length=R "
+                   "(replaces the config file's task_options)")
     _add_config_flags(t)
 
     e = sub.add_parser("eval", help="evaluate a trained run's deterministic policy")
@@ -52,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=20, help="episodes K (default: 20)")
     e.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
-    sub.add_parser("tasks", help="list the available tasks")
+    ts = sub.add_parser("tasks", help="list the available tasks")
+    ts.add_argument("--task-file", help="also list the tasks defined in this Python file")
     return p
 
 
@@ -68,7 +76,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if args.task is not None and args.task != args.task_name:
             raise ConfigError(f"two tasks given: {args.task_name!r} and --task {args.task!r}")
         overrides["task"] = args.task_name
-    return cfg.with_overrides(overrides, origin="command line").validate()
+    if getattr(args, "task_option", None):
+        overrides["task_options"] = args.task_option
+    cfg = cfg.with_overrides(overrides, origin="command line")
+    if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
+        cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
+    return cfg.validate()
 
 
 def cmd_train(args) -> int:
@@ -76,7 +89,8 @@ def cmd_train(args) -> int:
     from mjrl.train import train
 
     cfg = config_from_args(args)
-    registry.make(cfg.task)  # fail fast on an unknown task, before any directory is made
+    # fail fast on an unknown or broken task, before any directory is made
+    registry.make(cfg.task, task_file=cfg.task_file or None, options=cfg.task_options)
     result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
     first, last = result.metrics[0], result.metrics[-1]
     print(f"run directory: {result.run_dir}")
@@ -105,12 +119,14 @@ def cmd_eval(args) -> int:
 def cmd_tasks(args) -> int:
     from mjrl import registry
 
-    rows = [("name", "source", "obs", "act", "horizon", "dt", "benchmark")]
+    if args.task_file:
+        registry.load_task_file(args.task_file)
+    rows = [("name", "source", "obs", "act", "horizon", "dt", "mirrors")]
     for entry in registry.entries():
         try:
-            info = entry.cls().info()
+            info = registry.make(entry.name).info()
             rows.append((entry.name, entry.source, str(info["obs_dim"]), str(info["act_dim"]),
-                         str(info["horizon"]), f"{info['dt']:g}", info["benchmark"] or "-"))
+                         str(info["horizon"]), f"{info['dt']:g}", info["benchmark"] or "no"))
         except Exception as exc:  # a broken task must not break the listing
             rows.append((entry.name, entry.source, "?", "?", "?", "?",
                          f"BROKEN: {' '.join(str(exc).split())}"))

@@ -28,6 +28,11 @@ class TrainConfig:
     """Everything a training run depends on. Saved as ``config.toml`` in the run."""
 
     task: str = _f("cartpole-swingup", "task name (see `mjrl tasks`)")
+    task_file: str = _f("", "Python file defining the task (a mjrl.Task subclass); "
+                        "'' = built-in or installed plugin tasks only")
+    task_options: list = _f([], "task options as key=value, e.g. obs=positions, obs_noise=0.05, "
+                            "actuator_failure=0.5, process_noise=0.1, randomize.mass=0.2",
+                            item=str)
     iterations: int = _f(150, "number of policy-gradient iterations")
     batch_episodes: int = _f(64, "episodes N sampled per iteration")
     horizon: int = _f(0, "control steps H per episode; 0 = the task's horizon")

@@ -23,6 +23,8 @@ from mujoco import rollout
 from mjrl.task import State, Task, sensor_slices
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
+QFRC_SPEC = int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
 
 
 def available_cores() -> int:
@@ -107,6 +109,7 @@ class BatchSim:
             x[:, lay["act"]] = state.act
         self._x = x
         self._sensordata = np.array(state.sensordata, dtype=np.float64)
+        self._set_episode_models(state)
         self.diverged[:] = False
         self.step_index = state.step
         return self.state()
@@ -126,13 +129,14 @@ class BatchSim:
             time=x[:, lay["time"]].reshape(-1).copy(),
             step=self.step_index,
             sensor_slices=self.sensor_slices,
+            models=self._episode_models,
         )
 
     def step(self, action: np.ndarray) -> State:
         """Hold ``action`` ([N, nu]) for one control step; return the new state."""
-        self._control[:] = np.asarray(action, dtype=np.float64)[:, None, :]
+        control, control_spec = self._control_input(action)
         self._pool.rollout(
-            self._models, self._datas, self._x, self._control,
+            self._models, self._datas, self._x, control, control_spec=control_spec,
             skip_checks=True, nstep=self.task.frame_skip,
             state=self._state_out, sensordata=self._sensor_out,
             chunk_size=self.chunk_size,
@@ -150,3 +154,30 @@ class BatchSim:
         self._sensordata[ok] = self._sensor_out[ok, -1]
         self.step_index += 1
         return self.state()
+
+    # --- task hooks (mjrl.task / mjrl.task_options) -----------------------------
+    # Per-episode models (State.models, from the `randomize` option), the
+    # control the actuators actually receive (Task.applied_control: actuator
+    # failure) and generalized forces per physics substep (Task.applied_force:
+    # process noise, passed to mujoco.rollout as mjSTATE_QFRC_APPLIED controls).
+    _episode_models: list | None = None
+
+    def _set_episode_models(self, state: State) -> None:
+        models = state.models
+        if models is not None and len(models) != self.n:
+            raise ValueError(f"state has {len(models)} models for {self.n} episodes")
+        self._episode_models = None if models is None else list(models)
+        self._models = self._episode_models or [self.model] * self.n
+
+    def _control_input(self, action: np.ndarray) -> tuple[np.ndarray, int]:
+        u = np.asarray(self.task.applied_control(np.asarray(action, dtype=np.float64)),
+                       dtype=np.float64)
+        force = self.task.applied_force(self.n, self.task.frame_skip)
+        if force is None:
+            self._control[:] = u[:, None, :]
+            return self._control, CONTROL_SPEC
+        fs = self.task.frame_skip
+        control = np.empty((self.n, fs, self.model.nu + self.model.nv))
+        control[:, :, : self.model.nu] = u[:, None, :]
+        control[:, :, self.model.nu:] = force
+        return control, CONTROL_SPEC | QFRC_SPEC

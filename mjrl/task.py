@@ -1,26 +1,37 @@
-"""`Task`: what a control problem is.
+"""`Task`: what a control problem is. This module is mjrl's stable public task API.
 
 A task is a differential equation x' = f(x, a) written as a MuJoCo model
 (MJCF), plus
 
-* an initial-state distribution  ``initial_state(rng, n) -> (qpos, qvel)``,
+* an initial-state distribution  ``initial_state(rng, n) -> (qpos [n, nq], qvel [n, nv])``,
 * an observation model           ``observe(state) -> [N, obs_dim]``,
 * a per-step cost                ``cost(state, action) -> [N]``
   (or ``transition_cost(state, action, next_state)`` when the cost depends on
   the step taken, e.g. a forward velocity measured over the control step),
-* an optional termination rule   ``terminal(state) -> [N] bool``,
+* an optional termination rule   ``terminal(state) -> [N] bool`` (or None),
 * a horizon H (control steps), a control time step (``frame_skip`` physics
-  steps of the model's timestep) and a discount.
+  steps of the model's timestep) and a discount gamma.
 
 Everything is batched: each method receives a :class:`State` holding N
 episodes and returns arrays with a leading N axis. A task never loops over
 episodes in Python.
 
-Kinematic quantities come from MuJoCo sensors declared in the MJCF; read them
-with ``state.sensor("name")``. The sensor values follow MuJoCo's ``mj_step``
-convention: they are computed in the forward pass at the start of the last
-physics substep. Quantities that must be exact at the new state (most costs)
-should be computed from ``qpos``/``qvel``, which always are.
+Stable API (kept backwards-compatible): the class attributes ``name``, ``xml``,
+``horizon``, ``frame_skip``, ``discount``, ``benchmark``, ``description``,
+``goal_joints``; the methods ``initial_state``, ``observe``, ``cost``,
+``transition_cost``, ``terminal``; the derived ``model``, ``dt``, ``act_dim``,
+``obs_dim``, ``action_bounds``, ``initial_batch``, ``info`` and ``validate``;
+and the optional hooks ``applied_control`` and ``applied_force`` that
+`BatchSim` calls every control step (the task options in
+:mod:`mjrl.task_options` use them for actuator failure and process noise).
+
+Kinematic quantities may come from MuJoCo sensors declared in the MJCF; read
+them with ``state.sensor("name")``. The sensor values follow MuJoCo's
+``mj_step`` convention: `BatchSim` returns them as computed in the forward pass
+at the start of the last physics substep, so after a step they are one physics
+substep (``model.opt.timestep``) stale. Quantities that must be exact at the
+new state (most costs) should be computed from ``qpos``/``qvel``, which always
+are, or from exact kinematics of ``qpos``.
 """
 
 from __future__ import annotations
@@ -46,6 +57,7 @@ class State:
         sensordata: all sensor readings, ``[N, nsensordata]`` float64.
         time: simulation time in seconds, ``[N]``.
         step: the control step index h (0-based) shared by the batch.
+        models: per-episode models, or None (all episodes use ``task.model``).
     """
 
     qpos: np.ndarray
@@ -55,6 +67,9 @@ class State:
     time: np.ndarray
     step: int
     sensor_slices: dict[str, slice] = field(default_factory=dict, repr=False)
+    models: list | None = field(default=None, repr=False)
+    """Per-episode MjModels (``[N]``) when the physical parameters are randomized
+    per episode (task option ``randomize``); None: every episode uses ``task.model``."""
 
     @property
     def n(self) -> int:
@@ -85,6 +100,13 @@ class Task:
         discount: gamma in [0, 1]; 1 means the plain finite-horizon sum.
         benchmark: name of the published benchmark this task mirrors, or None.
         description: one line for ``mjrl tasks``.
+        goal_joints: names of joints that only hold a goal (e.g. a target
+            body on two slide joints, sampled by ``initial_state`` and never
+            moved by any force). Process noise leaves them alone.
+
+    ``act_dim`` defaults to the model's actuator count; a task may set it as a
+    class attribute to declare the action size it expects, and `validate`
+    then checks that the model agrees.
     """
 
     name: str = ""
@@ -94,6 +116,7 @@ class Task:
     discount: float = 0.99
     benchmark: str | None = None
     description: str = ""
+    goal_joints: tuple[str, ...] = ()
 
     # --- the model -------------------------------------------------------
     @cached_property
@@ -155,11 +178,113 @@ class Task:
         """Which episodes have terminated in ``state``, ``[N]`` bool, or None (never)."""
         return None
 
+    # --- optional hooks, called by BatchSim every control step ------------------
+    def applied_control(self, action: np.ndarray) -> np.ndarray:
+        """The control ``[N, nu]`` the actuators receive for the policy's ``action``.
+
+        Default: the action itself. Costs still see the policy's action.
+        """
+        return action
+
+    def applied_force(self, n: int, substeps: int) -> np.ndarray | None:
+        """Generalized forces ``[n, substeps, nv]`` (``qfrc_applied``) for each
+        physics substep of the coming control step, or None for none (default)."""
+        return None
+
     # --- helpers ---------------------------------------------------------------
     def initial_batch(self, rng: np.random.Generator, n: int) -> State:
         """Sample initial states and run the forward pass once: a ready `State`."""
         qpos, qvel = self.initial_state(rng, n)
         return forward_states(self.model, qpos, qvel, step=0)
+
+    def goal_dofs(self) -> np.ndarray:
+        """Indices into qvel of the ``goal_joints``' degrees of freedom."""
+        m = self.model
+        out = []
+        for joint in self.goal_joints:
+            j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
+            if j < 0:
+                raise PluginError(f"task {self.name!r}: goal joint {joint!r} is not in the model")
+            adr = int(m.jnt_dofadr[j])
+            width = {0: 6, 1: 3}.get(int(m.jnt_type[j]), 1)  # free, ball, slide/hinge
+            out.extend(range(adr, adr + width))
+        return np.array(out, dtype=int)
+
+    def validate(self, n: int = 2) -> Task:
+        """Check the task against the Task contract on a tiny batch of ``n`` episodes.
+
+        Compiles the model; checks ``act_dim`` against the model's actuators,
+        the shapes of ``initial_state``; steps the batch once with random
+        actions and checks that ``observe``, the cost and ``terminal`` return
+        finite arrays of the right shapes. Raises `PluginError` naming the
+        task and the fault; returns the task.
+        """
+        def fail(msg: str):
+            raise PluginError(f"task {self.name!r}: {msg}")
+
+        def call(what: str, fn, *args):
+            try:
+                return fn(*args)
+            except PluginError:
+                raise
+            except Exception as exc:
+                fail(f"{what} raised {type(exc).__name__}: {exc}")
+
+        if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
+            fail(f"horizon = {self.horizon!r} must be a positive integer")
+        if not isinstance(self.frame_skip, (int, np.integer)) or self.frame_skip < 1:
+            fail(f"frame_skip = {self.frame_skip!r} must be a positive integer")
+        if not 0.0 <= float(self.discount) <= 1.0:
+            fail(f"discount = {self.discount!r} must lie in [0, 1]")
+        try:
+            m = self.model
+        except PluginError as exc:
+            fail(str(exc))
+        if self.act_dim != m.nu:
+            fail(f"declares act_dim = {self.act_dim} but its model has {m.nu} actuator(s); "
+                 "make act_dim match the MJCF <actuator> block")
+        if m.nu < 1:
+            fail("its model has no actuators; add an <actuator> to the MJCF")
+        rng = np.random.default_rng(0)
+        qpos, qvel = call("initial_state()", self.initial_state, rng, n)
+        for what, arr, shape in (("qpos", qpos, (n, m.nq)), ("qvel", qvel, (n, m.nv))):
+            arr = np.asarray(arr)
+            if arr.shape != shape:
+                fail(f"initial_state() returned {what} of shape {arr.shape}, expected {shape}")
+            if not np.isfinite(arr).all():
+                fail(f"initial_state() returned non-finite {what}")
+        state = call("initial_batch()", self.initial_batch, np.random.default_rng(0), n)
+        obs = self._check_array("observe()", call("observe()", self.observe, state), None, n)
+        low, high = self.action_bounds
+        action = rng.uniform(np.maximum(low, -1.0), np.minimum(high, 1.0), size=(n, m.nu))
+        next_state = call("stepping the model", _step_states, self, state, action)
+        cost_name = ("transition_cost()" if type(self).transition_cost is not Task.transition_cost
+                     else "cost()")
+        self._check_array(cost_name, call(cost_name, self.transition_cost, state, action,
+                                          next_state), (n,), n)
+        done = call("terminal()", self.terminal, next_state)
+        if done is not None and np.shape(done) != (n,):
+            fail(f"terminal() returned shape {np.shape(done)}, expected ({n},) or None")
+        self._check_array("observe()", call("observe()", self.observe, next_state),
+                          obs.shape, n)
+        return self
+
+    def _check_array(self, what: str, value, shape: tuple | None, n: int) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PluginError(f"task {self.name!r}: {what} returned {type(value).__name__}, "
+                              "not a numeric array") from None
+        if shape is None and (arr.ndim != 2 or arr.shape[0] != n):
+            raise PluginError(f"task {self.name!r}: {what} returned shape {arr.shape}, "
+                              f"expected ({n}, obs_dim)")
+        if shape is not None and arr.shape != shape:
+            raise PluginError(f"task {self.name!r}: {what} returned shape {arr.shape}, "
+                              f"expected {shape}")
+        if not np.isfinite(arr).all():
+            raise PluginError(f"task {self.name!r}: {what} returned non-finite values "
+                              f"({arr.ravel()[~np.isfinite(arr.ravel())][:3].tolist()})")
+        return arr
 
     def info(self) -> dict:
         """Plain-data summary used by ``mjrl tasks`` and the run config."""
@@ -173,6 +298,24 @@ class Task:
             "benchmark": self.benchmark,
             "description": self.description,
         }
+
+
+def _step_states(task: Task, state: State, action: np.ndarray) -> State:
+    """Advance a small batch one control step with plain ``mj_step`` (for `validate`)."""
+    n = state.n
+    control = np.asarray(task.applied_control(action), dtype=np.float64).reshape(n, -1)
+    force = task.applied_force(n, task.frame_skip)
+    models = state.models or [task.model] * n
+    qpos, qvel = state.qpos.copy(), state.qvel.copy()
+    for i, m in enumerate(models):
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = state.qpos[i], state.qvel[i], control[i]
+        for k in range(task.frame_skip):
+            if force is not None:
+                d.qfrc_applied[:] = force[i, k]
+            mujoco.mj_step(m, d)
+        qpos[i], qvel[i] = d.qpos, d.qvel
+    return forward_states(task.model, qpos, qvel, step=state.step + 1, models=state.models)
 
 
 def load_model(xml: str | Path, owner: type | None = None) -> mujoco.MjModel:
@@ -209,10 +352,12 @@ def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     return out
 
 
-def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, step: int) -> State:
+def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, step: int,
+                   models: list | None = None) -> State:
     """Build a `State` from positions and velocities, computing sensors exactly.
 
-    Runs ``mj_forward`` once per episode; meant for resets, not for stepping.
+    Runs ``mj_forward`` once per episode (with episode i's model from
+    ``models`` if given); meant for resets, not for stepping.
     """
     qpos = np.asarray(qpos, dtype=np.float64)
     qvel = np.asarray(qvel, dtype=np.float64)
@@ -220,9 +365,10 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
     data = mujoco.MjData(model)
     sensordata = np.zeros((n, model.nsensordata))
     for i in range(n):
+        m = model if models is None else models[i]
         data.qpos[:] = qpos[i]
         data.qvel[:] = qvel[i]
-        mujoco.mj_forward(model, data)
+        mujoco.mj_forward(m, data)
         sensordata[i] = data.sensordata
     return State(
         qpos=qpos.copy(),
@@ -232,4 +378,5 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
         time=np.zeros(n),
         step=step,
         sensor_slices=sensor_slices(model),
+        models=models,
     )

@@ -93,7 +93,8 @@ class Learner:
 def build(config: TrainConfig) -> Learner:
     """Construct task, policy, baseline, normalizer and generators from ``config``."""
     config.validate()
-    task = registry.make(config.task)
+    task = registry.make(config.task, task_file=config.task_file or None,
+                         options=config.task_options)
     seeds = np.random.SeedSequence(config.seed).spawn(4)
     torch.manual_seed(int(seeds[0].generate_state(1)[0]))
     policy = GaussianMLP(task.obs_dim, task.act_dim, tuple(config.hidden), config.activation,

@@ -4,10 +4,16 @@ Registered through the ``mjrl.tasks`` entry point (``builtin =
 "tasks:builtin_tasks"``), exactly as a third-party plugin is.
 """
 
-from tasks.cartpole import CartpoleSwingup
+from tasks.acrobot import AcrobotSwingup
+from tasks.cartpole import CartpoleBalance, CartpoleSwingup
 from tasks.pendulum import PendulumSwingup
+from tasks.pointmass import PointMassReach
+from tasks.reacher import Reacher
+
+SMOOTH_COST_TASKS = [PendulumSwingup, CartpoleBalance, CartpoleSwingup, AcrobotSwingup,
+                     PointMassReach, Reacher]
 
 
 def builtin_tasks():
     """Every built-in Task subclass."""
-    return [PendulumSwingup, CartpoleSwingup]
+    return list(SMOOTH_COST_TASKS)

@@ -4,10 +4,11 @@ from mjrl.config import TrainConfig, load_toml
 from mjrl.errors import MjrlError
 from mjrl.registry import make, names, register
 from mjrl.task import State, Task
+from mjrl.task_options import TaskOptions, with_options
 from mjrl.train import TrainResult, train
 
 __all__ = [
     "MjrlError", "State", "Task", "TrainConfig", "TrainResult", "load_toml", "make",
-    "names", "register", "train",
+    "names", "register", "train", "TaskOptions", "with_options",
 ]
 __version__ = "0.1.0"

@@ -7,6 +7,13 @@ for the whole control step. Actions outside the actuator ``ctrlrange`` are
 clipped by MuJoCo itself (``ctrllimited``), so the policy's sampled action is
 what gets scored.
 
+When the task's physical parameters are randomized per episode (task option
+``randomize``), the reset `State` carries one model per episode and the
+rollout uses ``mujoco.rollout``'s list-of-models form. The task hooks
+``applied_control`` (actuator failure) and ``applied_force`` (process noise,
+passed as ``mjSTATE_QFRC_APPLIED`` controls for every substep) are called
+once per control step.
+
 An episode whose state turns non-finite, or whose time stops advancing
 (MuJoCo resets a diverged ``MjData``), is flagged ``diverged``; its state is
 frozen at the last good value so it never poisons the rest of the batch.

@@ -256,7 +256,8 @@ class Task:
         state = call("initial_batch()", self.initial_batch, np.random.default_rng(0), n)
         obs = self._check_array("observe()", call("observe()", self.observe, state), None, n)
         low, high = self.action_bounds
-        action = rng.uniform(np.maximum(low, -1.0), np.minimum(high, 1.0), size=(n, m.nu))
+        action = rng.uniform(np.where(np.isfinite(low), low, -1.0),
+                             np.where(np.isfinite(high), high, 1.0), size=(n, m.nu))
         next_state = call("stepping the model", _step_states, self, state, action)
         cost_name = ("transition_cost()" if type(self).transition_cost is not Task.transition_cost
                      else "cost()")
@@ -380,3 +381,10 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
         sensor_slices=sensor_slices(model),
         models=models,
     )
+
+
+def with_options(task: Task, options=None, **kwargs) -> Task:
+    """``task`` under observation/noise/randomization options; see :mod:`mjrl.task_options`."""
+    from mjrl.task_options import with_options as _with_options
+
+    return _with_options(task, options, **kwargs)

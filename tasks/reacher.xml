@@ -16,8 +16,9 @@
       <geom name="link1" type="capsule" fromto="0 0 0 0.1 0 0" size="0.01" mass="0.1"
             rgba="0.8 0.6 0.2 1"/>
       <body name="link2" pos="0.1 0 0">
+        <!-- joint ranges are in degrees (the MJCF default angle unit) -->
         <joint name="elbow" type="hinge" axis="0 0 1" damping="0.01" limited="true"
-               range="-2.8 2.8"/>
+               range="-160 160"/>
         <geom name="link2" type="capsule" fromto="0 0 0 0.11 0 0" size="0.01" mass="0.1"
               rgba="0.2 0.4 0.8 1"/>
         <site name="fingertip" pos="0.11 0 0" size="0.012"/>

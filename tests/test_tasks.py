@@ -30,7 +30,7 @@ def test_every_task_is_listed_with_its_facts(run_mjrl):
         assert row[1] == "built-in"
         assert row[2:6] == [str(task.obs_dim), str(task.act_dim), str(task.horizon),
                             f"{task.dt:g}"]
-        assert row[6] == (task.benchmark or "no")
+        assert " ".join(row[6:]) == (task.benchmark or "no")
     assert "BROKEN" not in proc.stdout
 
 
@@ -265,3 +265,21 @@ def test_task_options_from_the_command_line_reach_the_run_and_its_reload(tmp_pat
     assert isinstance(learner.task, OptionsTask)
     assert learner.task.options == TaskOptions.parse(cfg.task_options)
     assert learner.task.obs_dim == 2  # cos theta, sin theta: the velocity is hidden
+
+
+def test_reacher_is_solvable_by_pd_control_on_inverse_kinematics():
+    task = registry.make("reacher")
+    sim = BatchSim(task, 16, nthread=1)
+    s = sim.reset(np.random.default_rng(0))
+    g = s.qpos[:, 2:].copy()
+    r2 = (g**2).sum(1)
+    q2 = np.arccos((r2 - task.l1**2 - task.l2**2) / (2 * task.l1 * task.l2))
+    q1 = np.arctan2(g[:, 1], g[:, 0]) - np.arctan2(task.l2 * np.sin(q2),
+                                                  task.l1 + task.l2 * np.cos(q2))
+    for _ in range(task.horizon):
+        e1 = (q1 - s.qpos[:, 0] + np.pi) % (2 * np.pi) - np.pi
+        e = np.stack([e1, q2 - s.qpos[:, 1]], axis=1)
+        s = sim.step(np.clip(5 * e - 0.5 * s.qvel[:, :2], -1, 1))
+    d = np.linalg.norm(task.fingertip(s.qpos) - g, axis=1)
+    assert d.mean() < 0.005 and d.max() < 0.02
+    sim.close()

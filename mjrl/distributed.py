@@ -93,11 +93,12 @@ def nbytes(obj) -> int:
 class SamplerWorker:
     """The body of one Ray actor: a task, a policy copy and a `BatchSim` per share size."""
 
-    def __init__(self, task_name: str, policy, normalizer, threads: int = 1):
+    def __init__(self, task_spec: dict, policy, normalizer, threads: int = 1):
         torch.set_num_threads(1)
         from mjrl import registry
 
-        self.task = registry.make(task_name)
+        self.task = registry.make(task_spec["name"], task_file=task_spec["task_file"],
+                                  options=task_spec["options"])
         self.policy, self.normalizer = policy, normalizer
         self.threads = threads
         self.sims: dict[int, object] = {}
@@ -106,13 +107,12 @@ class SamplerWorker:
                horizon: int) -> tuple[Trajectories, float]:
         """Load theta and the normalizer statistics, sample the share; (trajectories, seconds)."""
         from mjrl.samplers import sample_seeded
-        from mjrl.sim import BatchSim
 
         t0 = time.perf_counter()
         self.policy.load_state_dict(weights[0])
         self.normalizer.load_state_dict(weights[1])
         if seeds.n not in self.sims:
-            self.sims[seeds.n] = BatchSim(self.task, seeds.n, nthread=self.threads)
+            self.sims[seeds.n] = self.task.make_sim(seeds.n, nthread=self.threads)
         traj = sample_seeded(self.policy, self.sims[seeds.n], self.normalizer, seeds, horizon)
         return traj, time.perf_counter() - t0
 
@@ -124,7 +124,9 @@ class RaySampler:
     """Sample each iteration's episodes on ``workers`` Ray actors.
 
     Args:
-        task: the task (actors rebuild it by name through the registry).
+        task: the task; actors rebuild it with ``registry.make(task.name,
+            task_file=task_file, options=task_options)``, so a task file must
+            be at the same path on every node.
         n: episodes N per iteration.
         policy, normalizer: the learner's modules; the actors get a copy once,
             then only ``state_dict``s every iteration.
@@ -137,7 +139,15 @@ class RaySampler:
     """
 
     def __init__(self, task, n: int, policy, normalizer, workers: int = 0,
-                 address: str | None = None, max_restarts: int = 3):
+                 address: str | None = None, max_restarts: int = 3,
+                 task_file: str | None = None, task_options=None):
+        from mjrl.envs import AdapterTask
+
+        if isinstance(task, AdapterTask):
+            raise ConfigError(
+                f"task {task.name!r} is a gymnasium/dm_control adapter, which the Ray backend "
+                "cannot seed per episode; use --backend local, or a native mjrl task"
+            )
         ray = self.ray = import_ray()
         self.owns_ray = False
         if not ray.is_initialized():
@@ -166,6 +176,12 @@ class RaySampler:
                 "using %d Ray workers instead of %d: each samples at least %d of the %d episodes",
                 self.workers, wanted, MIN_SHARE, n)
         self.task, self.n, self.max_restarts = task, int(n), int(max_restarts)
+        self.task_spec = {"name": task.name, "task_file": task_file, "options": task_options}
+        if self.workers > 1 and in_episode_noise(task):
+            logging.getLogger(__name__).warning(
+                "task options %s draw noise for the whole share of episodes at once: "
+                "results will differ from --backend local and from other --workers",
+                task.options.to_strings())
         self._actor_cls = ray.remote(num_cpus=1)(SamplerWorker)
         self._modules = ray.put((policy, normalizer))
         self.actors = [self._new_actor() for _ in range(self.workers)]
@@ -176,7 +192,7 @@ class RaySampler:
     def _new_actor(self):
         policy, normalizer = self.ray.get(self._modules)
         return self._actor_cls.options(scheduling_strategy="SPREAD").remote(
-            self.task.name, policy, normalizer)
+            self.task_spec, policy, normalizer)
 
     def _replace(self, w: int) -> None:
         try:  # an actor that is only unreachable could come back: make sure it is gone
@@ -245,6 +261,13 @@ class RaySampler:
         if self.owns_ray:
             self.ray.shutdown()
             self.owns_ray = False
+
+
+def in_episode_noise(task) -> bool:
+    """Whether task options draw noise per step for the batch (not per episode)."""
+    o = getattr(task, "options", None)
+    return bool(o is not None and any(getattr(o, k, 0) for k in
+                                      ("obs_noise", "actuator_failure", "process_noise")))
 
 
 def _lost_worker_errors(ray) -> tuple[type, ...]:

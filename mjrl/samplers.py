@@ -17,12 +17,18 @@ from mjrl.seeding import EpisodeSeeds
 from mjrl.sim import BatchSim
 
 
-def sample_seeded(policy, sim: BatchSim, normalizer: ObsNormalizer, seeds: EpisodeSeeds,
+def sample_seeded(policy, sim, normalizer: ObsNormalizer, seeds: EpisodeSeeds,
                   horizon: int) -> Trajectories:
-    """Sample the ``seeds.n`` episodes of ``seeds`` on ``sim`` (which has ``seeds.n`` slots)."""
-    start, noise = seeds.draw(sim.task, horizon)
-    return sample(policy, sim, normalizer, start=start, noise=torch.from_numpy(noise),
-                  horizon=horizon)
+    """Sample the ``seeds.n`` episodes of ``seeds`` on ``sim`` (which has ``seeds.n`` slots).
+
+    ``sim`` is a `BatchSim`, or an adapter's `EnvSim`, which cannot be set to
+    a given state and resets its environments from one generator instead.
+    """
+    noise = torch.from_numpy(seeds.noise(horizon, sim.task.act_dim))
+    if isinstance(sim, BatchSim):
+        return sample(policy, sim, normalizer, start=seeds.initial_states(sim.task),
+                      noise=noise, horizon=horizon)
+    return sample(policy, sim, normalizer, rng=seeds.batch_rng(), noise=noise, horizon=horizon)
 
 
 class LocalSampler:
@@ -30,7 +36,7 @@ class LocalSampler:
 
     def __init__(self, task, n: int, threads: int | None = None):
         self.task, self.n = task, int(n)
-        self.sim = BatchSim(task, self.n, nthread=threads)
+        self.sim = task.make_sim(self.n, nthread=threads)
         self.last: dict = {}
 
     def sample(self, policy, normalizer: ObsNormalizer, seeds: EpisodeSeeds,
@@ -47,5 +53,6 @@ def make_sampler(config, task, policy, normalizer, threads: int | None = None):
         from mjrl.distributed import RaySampler
 
         return RaySampler(task, config.batch_episodes, policy, normalizer,
-                          workers=config.workers, address=config.address or None)
+                          workers=config.workers, address=config.address or None,
+                          task_file=config.task_file or None, task_options=config.task_options)
     return LocalSampler(task, config.batch_episodes, threads=threads)

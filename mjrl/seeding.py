@@ -16,11 +16,12 @@ Gaussian policy turns it into an action ``a = mu(o) + sigma * eps``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from mjrl.task import State, Task, forward_states
+from mjrl.task import State, Task
 
 SAMPLE_KEY = 0x73616D70  # "samp"
 
@@ -48,19 +49,30 @@ class EpisodeSeeds:
         return [EpisodeSeeds(self.seed, self.iteration, int(a), int(b))
                 for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
 
-    def draw(self, task: Task, horizon: int) -> tuple[State, np.ndarray]:
-        """Initial states ``[n]`` and action noise ``eps [H, n, act_dim]`` float32.
+    def initial_states(self, task: Task) -> State:
+        """Episode e's initial state from ``task.initial_batch(rng_e, 1)``, joined ``[n]``.
 
-        Each episode calls ``task.initial_state(rng_e, 1)`` with its own rng,
-        so episode e's start does not depend on which others share its batch.
+        Each episode has its own rng, so its start (and, with the ``randomize``
+        task option, its model) does not depend on which others share its batch.
         """
-        qpos, qvel, noise = [], [], np.empty((horizon, self.n, task.act_dim), np.float32)
+        parts = [task.initial_batch(np.random.default_rng(ss.spawn(2)[0]), 1)
+                 for ss in self.sequences()]
+        models = None if parts[0].models is None else [m for p in parts for m in p.models]
+        return dataclasses.replace(
+            parts[0], models=models,
+            **{k: np.concatenate([getattr(p, k) for p in parts])
+               for k in ("qpos", "qvel", "act", "sensordata", "time")})
+
+    def noise(self, horizon: int, act_dim: int) -> np.ndarray:
+        """Action noise eps ``[H, n, act_dim]`` float32, each episode from its own stream."""
+        out = np.empty((horizon, self.n, act_dim), np.float32)
         for j, ss in enumerate(self.sequences()):
-            init_ss, noise_ss = ss.spawn(2)
-            q, v = task.initial_state(np.random.default_rng(init_ss), 1)
-            qpos.append(np.asarray(q, dtype=np.float64).reshape(1, -1))
-            qvel.append(np.asarray(v, dtype=np.float64).reshape(1, -1))
-            noise[:, j] = np.random.default_rng(noise_ss).standard_normal(
-                (horizon, task.act_dim), dtype=np.float32)
-        state = forward_states(task.model, np.concatenate(qpos), np.concatenate(qvel), step=0)
-        return state, noise
+            out[:, j] = np.random.default_rng(ss.spawn(2)[1]).standard_normal(
+                (horizon, act_dim), dtype=np.float32)
+        return out
+
+    def batch_rng(self) -> np.random.Generator:
+        """One generator for the whole share, for simulators that reset themselves
+        (the gymnasium / dm_control adapters): their starts depend on the split."""
+        return np.random.default_rng(np.random.SeedSequence(
+            self.seed, spawn_key=(SAMPLE_KEY, self.iteration, self.start, self.stop)))

@@ -29,7 +29,7 @@ from mjrl.reinforce import update
 from mjrl.rollout import sample
 from mjrl.samplers import make_sampler
 from mjrl.seeding import EpisodeSeeds
-from mjrl.sim import BatchSim, available_cores
+from mjrl.sim import available_cores
 
 MAX_SKIPPED_UPDATES = 5
 
@@ -95,7 +95,8 @@ class Learner:
 def build(config: TrainConfig) -> Learner:
     """Construct task, policy, baseline, normalizer and generators from ``config``."""
     config.validate()
-    task = registry.make(config.task)
+    task = registry.make(config.task, task_file=config.task_file or None,
+                         options=config.task_options)
     seeds = np.random.SeedSequence(config.seed).spawn(4)
     torch.manual_seed(int(seeds[0].generate_state(1)[0]))
     policy = GaussianMLP(task.obs_dim, task.act_dim, tuple(config.hidden), config.activation,
@@ -148,11 +149,13 @@ def iteration_step(learner: Learner, sampler) -> dict:
     learner.normalizer.update(traj.raw_obs[traj.mask.bool()].numpy())
     learner.iteration += 1
     ep_cost = traj.episode_cost
+    score = learner.task.benchmark_score(ep_cost.double().numpy(), traj.mask.sum(0).numpy())
     return {
         "iteration": learner.iteration,
         "cost_mean": float(ep_cost.mean()),
         "cost_min": float(ep_cost.min()),
         "cost_max": float(ep_cost.max()),
+        **({} if score is None else {"score_mean": float(np.mean(score))}),
         "episode_length": float(traj.mask.sum(0).mean()),
         "env_steps_iter": traj.env_steps,
         "diverged": int(traj.diverged.sum()),
@@ -172,7 +175,7 @@ def iteration_step(learner: Learner, sampler) -> dict:
 def evaluate(learner: Learner, episodes: int, seed: int = 12345, deterministic: bool = True,
              threads: int | None = None):
     """Run the (deterministic) policy for ``episodes``; returns the trajectories."""
-    sim = BatchSim(learner.task, episodes, nthread=threads)
+    sim = learner.task.make_sim(episodes, nthread=threads)
     try:
         return sample(learner.policy, sim, learner.normalizer, np.random.default_rng(seed),
                       torch.Generator().manual_seed(seed), deterministic=deterministic,

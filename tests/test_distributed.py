@@ -86,17 +86,19 @@ def test_split_covers_every_episode_once():
 
 def test_a_share_draws_the_same_episodes_as_the_whole_batch():
     task = registry.make("pendulum-swingup")
-    whole, noise = EpisodeSeeds(5, 2, 0, 6).draw(task, H)
-    part, part_noise = EpisodeSeeds(5, 2, 2, 5).draw(task, H)
-    np.testing.assert_array_equal(part.qpos, whole.qpos[2:5])
-    np.testing.assert_array_equal(part.qvel, whole.qvel[2:5])
-    np.testing.assert_array_equal(part_noise, noise[:, 2:5])
-    other, _ = EpisodeSeeds(5, 3, 0, 6).draw(task, H)  # the next iteration differs
-    assert not np.array_equal(other.qpos, whole.qpos)
+    whole, part = EpisodeSeeds(5, 2, 0, 6), EpisodeSeeds(5, 2, 2, 5)
+    a, b = whole.initial_states(task), part.initial_states(task)
+    np.testing.assert_array_equal(b.qpos, a.qpos[2:5])
+    np.testing.assert_array_equal(b.qvel, a.qvel[2:5])
+    np.testing.assert_array_equal(b.sensordata, a.sensordata[2:5])
+    np.testing.assert_array_equal(part.noise(H, 1), whole.noise(H, 1)[:, 2:5])
+    other = EpisodeSeeds(5, 3, 0, 6).initial_states(task)  # the next iteration differs
+    assert not np.array_equal(other.qpos, a.qpos)
 
 
-def test_local_shares_concatenate_to_the_whole_batch():
-    learner = build(cfg())
+@pytest.mark.parametrize("options", [[], ["randomize.mass=0.3"]])
+def test_local_shares_concatenate_to_the_whole_batch(options):
+    learner = build(cfg(task_options=options))
     task, seeds = learner.task, EpisodeSeeds(0, 0, 0, N)
     whole = LocalSampler(task, N, threads=1)
     parts = [LocalSampler(task, s.n, threads=1) for s in seeds.split(2)]
@@ -108,6 +110,9 @@ def test_local_shares_concatenate_to_the_whole_batch():
         for s in (whole, *parts):
             s.close()
     assert_same_batches([full], [joined])
+    if options:  # per-episode models, each from its episode's seed
+        masses = [m.body_mass.sum() for m in seeds.initial_states(task).models]
+        assert len(set(masses)) == N
 
 
 # --- Ray ------------------------------------------------------------------------

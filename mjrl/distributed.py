@@ -153,6 +153,7 @@ class RaySampler:
         if not ray.is_initialized():
             try:
                 if address:
+                    _check_reachable(address)
                     ray.init(address=address, logging_level=logging.WARNING)
                 else:
                     ray.init(num_cpus=available_cores(), include_dashboard=False,
@@ -261,6 +262,22 @@ class RaySampler:
         if self.owns_ray:
             self.ray.shutdown()
             self.owns_ray = False
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a ``host:port`` nobody listens on (Ray itself retries for minutes)."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConfigError(
+            f"no Ray cluster answers at address {address!r} ({exc.strerror or exc}); "
+            "start one with `ray start --head` and pass the address it prints"
+        ) from None
 
 
 def in_episode_noise(task) -> bool:

@@ -214,3 +214,18 @@ def test_a_killed_worker_is_replaced_and_its_share_resampled(two_workers, local_
     local_learner, local_batches, _ = local_run
     assert_same_batches(local_batches, batches)
     assert_same_parameters(local_learner, learner)
+
+
+# --- the command line -------------------------------------------------------------
+
+def test_cli_ray_mistakes_are_one_line_errors(run_mjrl):
+    proc = run_mjrl("train", "pendulum-swingup", "--address", "127.0.0.1:1", "--iterations", "1")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "mjrl: error: address = '127.0.0.1:1' is invalid: a Ray address needs --backend ray"]
+    proc = run_mjrl("train", "pendulum-swingup", "--backend", "ray", "--address", "127.0.0.1:1",
+                    "--iterations", "1", "--no-progress")
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("mjrl: error: no Ray cluster answers at address '127.0.0.1:1'"), \
+        proc.stderr

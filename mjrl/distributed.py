@@ -41,6 +41,10 @@ from mjrl.sim import available_cores
 # which would break the bit-for-bit agreement with the local sampler.
 MIN_SHARE = 4
 
+# Ray starts workers at nice 15; the local sampler's threads run at 0, and so
+# should the actors of the local Ray that replaces them.
+LOCAL_RAY_CONFIG = {"worker_niceness": 0}
+
 # Fields of `Trajectories` indexed [N, ...]; every other array field is
 # time-major [H or H+1, N, ...] and is joined along axis 1.
 EPISODE_MAJOR = frozenset({"terminated", "diverged", "final_obs"})
@@ -157,7 +161,7 @@ class RaySampler:
                     ray.init(address=address, logging_level=logging.WARNING)
                 else:
                     ray.init(num_cpus=available_cores(), include_dashboard=False,
-                             logging_level=logging.WARNING)
+                             logging_level=logging.WARNING, _system_config=LOCAL_RAY_CONFIG)
             except ConnectionError as exc:
                 raise ConfigError(
                     f"cannot connect to the Ray cluster at address {address!r}: {exc}; "

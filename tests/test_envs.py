@@ -168,7 +168,7 @@ def test_adapter_mistakes_are_mjrl_errors():
         registry.make("gym:Nope-v0")
     with pytest.raises(UnknownTaskError, match="dmc:cartpole-balance"):
         registry.make("dmc:cartpole-nope")
-    with pytest.raises(UnknownTaskError, match="gym:<gymnasium id>"):
+    with pytest.raises(UnknownTaskError, match="foo:bar"):
         registry.make("foo:bar")
 
 

@@ -4,12 +4,18 @@ Registered through the ``mjrl.tasks`` entry point (``builtin =
 "tasks:builtin_tasks"``), exactly as a third-party plugin is.
 """
 
-from tasks.cartpole import CartpoleSwingup
+from tasks.acrobot import AcrobotSwingup
+from tasks.cartpole import CartpoleBalance, CartpoleSwingup
 from tasks.dmc import DMC_MIRRORS
 from tasks.gym_locomotion import GYM_MIRRORS
 from tasks.pendulum import PendulumSwingup
+from tasks.pointmass import PointMassReach
+from tasks.reacher import Reacher
+
+SMOOTH_COST_TASKS = [PendulumSwingup, CartpoleBalance, CartpoleSwingup, AcrobotSwingup,
+                     PointMassReach, Reacher]
 
 
 def builtin_tasks():
     """Every built-in Task subclass."""
-    return [PendulumSwingup, CartpoleSwingup, *GYM_MIRRORS, *DMC_MIRRORS]
+    return [*SMOOTH_COST_TASKS, *GYM_MIRRORS, *DMC_MIRRORS]

@@ -424,24 +424,10 @@ def make_dmc_adapter(domain_task: str) -> DmcAdapter:
     return DmcAdapter(domain, task_name)
 
 
+# registry.make("<prefix>:<rest>") calls ADAPTERS[prefix](rest).
 ADAPTERS = {"gym": make_gym_adapter, "dmc": make_dmc_adapter}
-
-
-def make_adapter(name: str) -> AdapterTask:
-    """Resolve ``gym:<id>`` or ``dmc:<domain>-<task>`` to an adapter task."""
-    prefix, _, rest = name.partition(":")
-    if prefix in ADAPTERS:
-        return ADAPTERS[prefix](rest)
-    raise UnknownTaskError(f"unknown task {name!r}: adapter names are gym:<gymnasium id> "
-                           "(e.g. gym:Pendulum-v1) or dmc:<domain>-<task> "
-                           "(e.g. dmc:cartpole-balance)")
-
-
-# A registry with a prefix API (the `tasks` branch's register_prefix) resolves
-# the adapters itself; otherwise registry.make calls make_adapter directly.
-if hasattr(registry, "register_prefix"):
-    for _prefix, _factory in ADAPTERS.items():
-        registry.register_prefix(_prefix, _factory)
+for _prefix, _factory in ADAPTERS.items():
+    registry.register_prefix(_prefix, _factory)
 
 
 class EnvSim:

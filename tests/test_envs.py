@@ -27,7 +27,7 @@ def test_every_task_is_registered_with_gymnasium():
     assert gym.spec("mjrl/cartpole-swingup-v0").max_episode_steps == 250
 
 
-@pytest.mark.parametrize("name", ["cartpole-swingup", "hopper", "dmc-pendulum-swingup"])
+@pytest.mark.parametrize("name", registry.names())
 def test_gymnasium_make_passes_check_env(name):
     env = gym.make(f"mjrl/{name}-v0")
     check_env(env.unwrapped)

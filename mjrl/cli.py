@@ -81,7 +81,20 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg = cfg.with_overrides(overrides, origin="command line")
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
+        if args.task_file and not args.task_name and args.task is None and not args.config:
+            cfg = cfg.with_overrides({"task": _only_task(cfg.task_file)})
     return cfg.validate()
+
+
+def _only_task(task_file: str) -> str:
+    """The task a file defines, when it defines exactly one (``mjrl train --task-file f.py``)."""
+    from mjrl import registry
+
+    names = registry.load_task_file(task_file)
+    if len(names) != 1:
+        raise ConfigError(f"task file {task_file} defines {len(names)} tasks "
+                          f"({', '.join(names)}); name one: mjrl train TASK --task-file ...")
+    return names[0]
 
 
 def cmd_train(args) -> int:

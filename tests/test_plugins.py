@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mjrl import registry
-from mjrl.cli import main
+from mjrl.cli import build_parser, config_from_args, main
 from mjrl.config import load_toml
 from mjrl.errors import PluginError, UnknownTaskError
 
@@ -183,6 +183,9 @@ def test_task_file_train_eval_and_list(tmp_path, clean_registry, capsys, monkeyp
     monkeypatch.chdir(elsewhere)  # the run records the file's absolute path
     assert main(["eval", str(tmp_path / "run"), "--episodes", "2"]) == 0
     assert "file-spin" in capsys.readouterr().out
+    registry.reset()
+    args = build_parser().parse_args(["train", "--task-file", str(tmp_path / "my_task.py")])
+    assert config_from_args(args).task == "file-spin"  # the file's only task
     registry.reset()
     assert main(["tasks", "--task-file", str(tmp_path / "my_task.py")]) == 0
     row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("file-spin ")]

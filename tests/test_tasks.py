@@ -16,14 +16,17 @@ SMOOTH = ["acrobot-swingup", "cartpole-balance", "cartpole-swingup", "pendulum-s
           "point-mass-reach", "reacher"]
 
 
-def test_every_task_is_listed_with_its_facts(run_mjrl):
-    proc = run_mjrl("tasks", check=True)
-    lines = proc.stdout.splitlines()
+def test_every_task_is_listed_with_its_facts(capsys):
+    from mjrl.cli import main
+
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
     assert lines[0].split() == ["name", "source", "obs", "act", "horizon", "dt", "mirrors"]
     rows = {line.split()[0]: line.split() for line in lines[1:] if line and line[0] != "B"}
     assert set(SMOOTH) <= set(BUILTIN)
     for name in registry.names():
-        assert name in rows, f"{name} missing from `mjrl tasks`:\n{proc.stdout}"
+        assert name in rows, f"{name} missing from `mjrl tasks`:\n{out}"
     for name in BUILTIN:
         task = registry.make(name)
         row = rows[name]
@@ -31,7 +34,7 @@ def test_every_task_is_listed_with_its_facts(run_mjrl):
         assert row[2:6] == [str(task.obs_dim), str(task.act_dim), str(task.horizon),
                             f"{task.dt:g}"]
         assert " ".join(row[6:]) == (task.benchmark or "no")
-    assert "BROKEN" not in proc.stdout
+    assert "BROKEN" not in out
 
 
 @pytest.mark.parametrize("name", BUILTIN)

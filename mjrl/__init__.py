@@ -12,3 +12,8 @@ __all__ = [
     "names", "register", "train", "TaskOptions", "with_options",
 ]
 __version__ = "0.1.0"
+
+# Every task is also a gymnasium environment, "mjrl/<task>-v0" (built when made).
+from mjrl import envs as _envs  # noqa: E402
+
+_envs.register_gym_envs()

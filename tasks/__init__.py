@@ -6,6 +6,8 @@ Registered through the ``mjrl.tasks`` entry point (``builtin =
 
 from tasks.acrobot import AcrobotSwingup
 from tasks.cartpole import CartpoleBalance, CartpoleSwingup
+from tasks.dmc import DMC_MIRRORS
+from tasks.gym_locomotion import GYM_MIRRORS
 from tasks.pendulum import PendulumSwingup
 from tasks.pointmass import PointMassReach
 from tasks.reacher import Reacher
@@ -16,4 +18,4 @@ SMOOTH_COST_TASKS = [PendulumSwingup, CartpoleBalance, CartpoleSwingup, AcrobotS
 
 def builtin_tasks():
     """Every built-in Task subclass."""
-    return list(SMOOTH_COST_TASKS)
+    return [*SMOOTH_COST_TASKS, *GYM_MIRRORS, *DMC_MIRRORS]

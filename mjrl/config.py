@@ -33,11 +33,31 @@ class TrainConfig:
     horizon: int = _f(0, "control steps H per episode; 0 = the task's horizon")
     discount: float = _f(-1.0, "discount gamma in [0, 1]; -1 = the task's discount")
     seed: int = _f(0, "seed of every random number in the run")
-    lr: float = _f(3e-3, "policy learning rate eta (Adam)")
-    hidden: list = _f([64, 64], "policy hidden layer sizes", item=int)
+    lr: float = _f(3e-3, "policy learning rate eta")
+    optimizer: str = _f("adam", "policy update rule: adam, or sgd (theta <- theta - eta g)",
+                        choices=("adam", "sgd"))
+    policy: str = _f("mlp", "policy class: mlp, linear, time-varying, open-loop, gru or lstm",
+                     choices=("mlp", "linear", "time-varying", "open-loop", "gru", "lstm"))
+    hidden: list = _f([64, 64], "policy hidden layer sizes (mlp, time-varying)", item=int)
     activation: str = _f("tanh", "policy activation: tanh, relu or elu",
                          choices=("tanh", "relu", "elu"))
+    rnn_size: int = _f(64, "recurrent state size of the gru and lstm policies")
     init_log_std: float = _f(-0.5, "initial log standard deviation of the policy")
+    min_log_std: float = _f(-5.0, "lower bound of the policy's log standard deviation")
+    max_log_std: float = _f(2.0, "upper bound of the policy's log standard deviation")
+    state_dependent_std: bool = _f(False, "log std from a linear head on the policy's last "
+                                   "hidden layer instead of a free vector (not open-loop)")
+    estimator: str = _f("advantage", "gradient form: total (c(tau) x all scores), cost-to-go, "
+                        "or advantage (cost-to-go minus baseline); see docs/estimators.md",
+                        choices=("total", "cost-to-go", "advantage"))
+    discount_from: str = _f("step", "discount gamma^(j-h) from the current step (heuristic) "
+                            "or gamma^(j-1) from the start (exact discounted objective)",
+                            choices=("step", "start"))
+    baseline: str = _f("mlp", "baseline of the advantage estimator: none, time-mean, linear "
+                       "or mlp", choices=("none", "time-mean", "linear", "mlp"))
+    gae_lambda: float = _f(1.0, "GAE lambda in [0, 1] for the advantage; 1 = cost-to-go "
+                           "minus baseline")
+    baseline_reg: float = _f(1e-5, "ridge regularization of the linear baseline")
     normalize_obs: bool = _f(True, "normalize observations with running statistics")
     normalize_advantages: bool = _f(True, "standardize advantages in each batch")
     max_grad_norm: float = _f(0.0, "clip the policy gradient norm to this; 0 = no clipping")
@@ -65,6 +85,18 @@ class TrainConfig:
         need(all(h >= 1 for h in self.hidden), "hidden", "layer sizes must be positive")
         need(all(h >= 1 for h in self.baseline_hidden), "baseline_hidden",
              "layer sizes must be positive")
+        need(0.0 <= self.gae_lambda <= 1.0, "gae_lambda", "it must lie in [0, 1]")
+        need(self.gae_lambda == 1.0 or self.estimator == "advantage", "gae_lambda",
+             "GAE applies to --estimator advantage only; set gae_lambda = 1 or use it")
+        need(self.min_log_std < self.max_log_std, "min_log_std",
+             "it must be below max_log_std")
+        need(self.rnn_size >= 1, "rnn_size", "it must be at least 1")
+        need(self.baseline_reg >= 0, "baseline_reg", "it must be 0 or more")
+        need(not (self.policy == "open-loop" and self.state_dependent_std),
+             "state_dependent_std", "an open-loop policy has no state; set it false")
+        need(not (self.estimator == "total" and self.discount_from == "step"
+                  and self.discount == 0.0), "discount",
+             "estimator total with discount_from step divides by gamma^h; use gamma > 0")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")

@@ -1,15 +1,36 @@
-"""Cost-to-go, baselines and advantages.
+"""The three forms of the policy-gradient theorem, discounting, baselines, GAE.
 
-Notation follows the notes: c_h is the cost at step h, gamma the discount.
-Arrays are time-major ``[H, N]``; ``mask`` is 1 on steps inside the episode.
+Every REINFORCE estimator in the notes has the shape
 
-cost-to-go (discounting from the current step, the common heuristic):
+    g = sum_h Psi_h g_theta(a_h, tau_h)
 
-    C_h = sum_{j >= h} gamma^(j - h) c_j  (+ gamma^(H - h) V(o_H) at truncation)
+with a per-step weight Psi_h multiplying the action score at step h. This
+module computes Psi; `mjrl.reinforce` multiplies it into scores (or
+log-probabilities). Arrays are time-major ``[H, N]``, h = 0..H-1 here for the
+notes' h = 1..H; ``mask`` is 1 on the steps inside the episode. The same
+functions serve the tabular exactness checks (`mjrl.tabular`) and the MuJoCo
+training loop (`mjrl.train`); they only see tensors.
 
-advantage:
+The forms (``estimator``) with ``discount_from="start"``, the exact gradient
+of the discounted objective J = E[sum_j gamma^j c_j]:
 
-    A_h = C_h - b(o_h, h)
+    "total"       Psi_h = sum_j gamma^j c_j                    form 1: c(tau) times every score
+    "cost-to-go"  Psi_h = sum_{j>=h} gamma^j c_j               form 2: the past costs dropped
+    "advantage"   Psi_h = gamma^h (C_h - b(tau_h))             form 3: minus a baseline
+
+where C_h = sum_{j>=h} gamma^(j-h) c_j. ``discount_from="step"`` is the notes'
+heuristic Q = E[sum_{j>=h} gamma^(j-h) c_j]: every Psi_h above is multiplied by
+gamma^(-h), so cost-to-go becomes C_h and the advantage C_h - b. (For "total"
+that gives sum_j gamma^(j-h) c_j; its expectation still equals the heuristic's,
+because the past-cost part has zero mean given tau_h.) gamma = 1 is the
+undiscounted finite-horizon objective, for which both conventions coincide.
+
+Termination and truncation: after an episode terminates its steps are masked
+and cost nothing, and nothing is owed after the terminal state. An episode
+still running at H is *truncated*: by default nothing is owed after H either
+(the finite-horizon objective); a ``bootstrap`` value V(o_H) may be given for
+the state after H, and it is applied to truncated episodes only, never to
+terminated ones.
 """
 
 from __future__ import annotations
@@ -21,6 +42,10 @@ from torch import nn
 
 from mjrl.policies import ACTIVATIONS
 
+ESTIMATORS = ("total", "cost-to-go", "advantage")
+DISCOUNT_FROM = ("start", "step")
+BASELINES = ("none", "time-mean", "linear", "mlp")
+
 
 def discounted_cumsum(x: torch.Tensor, discount: float) -> torch.Tensor:
     """y_h = sum_{j >= h} discount^(j - h) x_j along axis 0 (time), vectorized."""
@@ -29,22 +54,97 @@ def discounted_cumsum(x: torch.Tensor, discount: float) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(y)).to(x.dtype)
 
 
-def cost_to_go(cost: torch.Tensor, mask: torch.Tensor, discount: float,
-               bootstrap: torch.Tensor | None = None) -> torch.Tensor:
-    """C_h = sum_{j >= h} gamma^(j-h) mask_j c_j, ``[H, N]``.
+def _tail(mask: torch.Tensor, bootstrap: torch.Tensor | None,
+          terminated: torch.Tensor | None) -> torch.Tensor:
+    """The value owed after step H-1: bootstrap for truncated episodes, else 0. ``[N]``."""
+    if bootstrap is None:
+        return torch.zeros_like(mask[-1])
+    truncated = mask[-1].bool()
+    if terminated is not None:
+        truncated = truncated & ~terminated.bool()
+    return bootstrap.to(mask.dtype) * truncated.to(mask.dtype)
 
-    ``bootstrap`` (``[N]``), if given, is a value estimate of the state after
-    the last step, added as gamma^(H-h) V for episodes still running at H
-    (truncated, not terminated); terminated episodes get nothing after the end.
+
+def cost_to_go(cost: torch.Tensor, mask: torch.Tensor, discount: float,
+               bootstrap: torch.Tensor | None = None,
+               terminated: torch.Tensor | None = None) -> torch.Tensor:
+    """C_h = sum_{j >= h} gamma^(j-h) mask_j c_j (+ gamma^(H-h) V(o_H) if truncated), ``[H, N]``.
+
+    ``bootstrap`` (``[N]``), if given, is a value of the state after the last
+    step, owed only by episodes still running at H and not ``terminated``
+    (``[N]`` bool; an episode can terminate on the last step).
     """
     c = cost * mask
     if bootstrap is not None:
         H = c.shape[0]
-        tail = torch.zeros_like(c[:1])
-        tail[0] = bootstrap * mask[-1]
-        c = torch.cat([c, tail], 0)
+        c = torch.cat([c, _tail(mask, bootstrap, terminated)[None]], 0)
         return discounted_cumsum(c, discount)[:H] * mask
     return discounted_cumsum(c, discount) * mask
+
+
+def discount_factors(horizon: int, discount: float, discount_from: str) -> torch.Tensor:
+    """gamma^h for "start" (0-based h), ones for "step", ``[H]``."""
+    if discount_from not in DISCOUNT_FROM:
+        raise ValueError(f"discount_from must be one of {DISCOUNT_FROM}, not {discount_from!r}")
+    if discount_from == "step":
+        return torch.ones(horizon, dtype=torch.float64)
+    return float(discount) ** torch.arange(horizon, dtype=torch.float64)
+
+
+def gae(cost: torch.Tensor, mask: torch.Tensor, values: torch.Tensor, discount: float,
+        lam: float, bootstrap: torch.Tensor | None = None,
+        terminated: torch.Tensor | None = None) -> torch.Tensor:
+    """Generalized advantage estimation, ``[H, N]``.
+
+        delta_h = c_h + gamma V_{h+1} - V_h,   A_h = sum_{l >= 0} (gamma lam)^l delta_{h+l}
+
+    with V = ``values`` (the baseline), V after a termination = 0 and V after H
+    = the bootstrap (truncated episodes) or 0. lam = 1 gives C_h - V_h exactly;
+    lam = 0 gives the one-step delta_h.
+    """
+    m = mask
+    v = values * m
+    v_next = torch.cat([v[1:] * m[1:], _tail(m, bootstrap, terminated)[None]], 0)
+    delta = (cost * m + discount * v_next - v) * m
+    return discounted_cumsum(delta, discount * lam) * m
+
+
+def psi(cost: torch.Tensor, mask: torch.Tensor, discount: float,
+        estimator: str = "advantage", discount_from: str = "step",
+        baseline: torch.Tensor | None = None, gae_lambda: float = 1.0,
+        bootstrap: torch.Tensor | None = None,
+        terminated: torch.Tensor | None = None) -> torch.Tensor:
+    """The weight Psi_h of the score at step h for the chosen form, ``[H, N]``.
+
+    Args:
+        cost, mask: ``[H, N]``.
+        discount: gamma in [0, 1].
+        estimator: "total" (form 1), "cost-to-go" (form 2) or "advantage" (form 3).
+        discount_from: "start" (gamma^j, exact) or "step" (gamma^(j-h), heuristic).
+        baseline: b(tau_h) ``[H, N]`` for "advantage" (None = 0).
+        gae_lambda: lambda < 1 uses GAE(lambda) with ``baseline`` as V.
+        bootstrap, terminated: see `cost_to_go`.
+    """
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {ESTIMATORS}, not {estimator!r}")
+    H = cost.shape[0]
+    w = discount_factors(H, discount, discount_from).to(cost.dtype).view(H, *[1] * (cost.dim() - 1))
+    C = cost_to_go(cost, mask, discount, bootstrap, terminated)
+    if estimator == "total":
+        # sum_j gamma^j c_j = C_0, the same for every h; "step" rescales by gamma^-h.
+        total = C[:1].expand_as(C)
+        if discount_from == "start":
+            return total * mask
+        start = discount_factors(H, discount, "start").to(cost.dtype).view_as(w)
+        return total / start * mask
+    if estimator == "cost-to-go":
+        return C * w * mask
+    b = torch.zeros_like(C) if baseline is None else baseline.to(C.dtype)
+    if gae_lambda < 1.0:
+        adv = gae(cost, mask, b, discount, gae_lambda, bootstrap, terminated)
+    else:
+        adv = (C - b) * mask
+    return adv * w
 
 
 def explained_variance(prediction: torch.Tensor, target: torch.Tensor,
@@ -56,7 +156,102 @@ def explained_variance(prediction: torch.Tensor, target: torch.Tensor,
     return float("nan") if var <= 0 else float(1.0 - (t - p).var() / var)
 
 
-class MLPBaseline(nn.Module):
+def normalize(adv: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Standardize advantages over the unmasked steps (masked steps stay 0)."""
+    m = mask.bool()
+    if m.sum() < 2:
+        return adv * mask
+    v = adv[m]
+    return (adv - v.mean()) / (v.std() + 1e-8) * mask
+
+
+# -- baselines ----------------------------------------------------------------
+# A baseline b(tau_h) estimates the cost-to-go C_h = sum_{j>=h} gamma^(j-h) c_j.
+# Interface: fit(traj) regresses on traj's cost-to-go (or on ``targets``);
+# predict(traj) returns b ``[H, N]``. ``traj`` is anything with time-major
+# ``obs`` [H, N, obs_dim], ``cost`` and ``mask`` [H, N] (a rollout's
+# Trajectories or a tabular batch). Each is an nn.Module, so it checkpoints.
+
+
+class Baseline(nn.Module):
+    def __init__(self, discount: float):
+        super().__init__()
+        self.discount = float(discount)
+
+    def targets(self, traj) -> torch.Tensor:
+        return cost_to_go(traj.cost, traj.mask, self.discount)
+
+
+class NoBaseline(Baseline):
+    """b = 0."""
+
+    def predict(self, traj) -> torch.Tensor:
+        return torch.zeros_like(traj.cost)
+
+    def fit(self, traj, targets: torch.Tensor | None = None) -> float:
+        return float("nan")
+
+
+class TimeMeanBaseline(Baseline):
+    """b_h = mean over episodes of C_h at unmasked steps (0 where none), ``[horizon]``."""
+
+    def __init__(self, horizon: int, discount: float):
+        super().__init__(discount)
+        self.register_buffer("values", torch.zeros(int(horizon)))
+
+    def predict(self, traj) -> torch.Tensor:
+        H = traj.cost.shape[0]
+        v = torch.zeros(H, dtype=traj.cost.dtype)
+        k = min(H, len(self.values))
+        v[:k] = self.values[:k]
+        return v.view(H, *[1] * (traj.cost.dim() - 1)).expand_as(traj.cost).clone()
+
+    def fit(self, traj, targets: torch.Tensor | None = None) -> float:
+        y = self.targets(traj) if targets is None else targets
+        m = traj.mask
+        count = m.sum(1)
+        mean = (y * m).sum(1) / count.clamp_min(1)
+        k = min(len(mean), len(self.values))
+        self.values.zero_()
+        self.values[:k] = mean[:k].to(self.values.dtype)
+        return float((((self.predict(traj) - y) * m) ** 2).sum() / m.sum().clamp_min(1))
+
+
+class LinearBaseline(Baseline):
+    """b(o_h, h) = w . phi(o_h, h), phi = (o, o^2, t, t^2, t^3, 1) with t = h / horizon.
+
+    Fit by ridge least squares over the unmasked steps:
+        w = (X^T X / n + reg I)^-1 X^T y / n    (in float64)
+    """
+
+    def __init__(self, obs_dim: int, horizon: int, discount: float, reg: float = 1e-5):
+        super().__init__(discount)
+        self.horizon, self.reg = int(horizon), float(reg)
+        self.register_buffer("weight", torch.zeros(2 * obs_dim + 4, dtype=torch.float64))
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        H = obs.shape[0]
+        t = (torch.arange(H, dtype=torch.float64) / self.horizon).view(
+            H, *[1] * (obs.dim() - 1)).expand(*obs.shape[:-1], 1)
+        o = obs.double()
+        return torch.cat([o, o * o, t, t * t, t ** 3, torch.ones_like(t)], -1)
+
+    def predict(self, traj) -> torch.Tensor:
+        return (self.features(traj.obs) @ self.weight).to(traj.cost.dtype)
+
+    def fit(self, traj, targets: torch.Tensor | None = None) -> float:
+        y = (self.targets(traj) if targets is None else targets).double()
+        m = traj.mask.bool()
+        X, y = self.features(traj.obs)[m], y[m]
+        if len(y) == 0:
+            return float("nan")
+        n = len(y)
+        A = X.T @ X / n + self.reg * torch.eye(X.shape[1], dtype=torch.float64)
+        self.weight.copy_(torch.linalg.solve(A, X.T @ y / n))
+        return float(((X @ self.weight - y) ** 2).mean())
+
+
+class MLPBaseline(Baseline):
     """b(o_h, h): an MLP value function fit by regression on the cost-to-go.
 
     Inputs are the normalized observation and the time fraction h / H (the
@@ -65,8 +260,9 @@ class MLPBaseline(nn.Module):
     """
 
     def __init__(self, obs_dim: int, hidden: tuple[int, ...] = (64, 64), lr: float = 1e-3,
-                 epochs: int = 5, minibatch: int = 1024, activation: str = "tanh"):
-        super().__init__()
+                 epochs: int = 5, minibatch: int = 1024, activation: str = "tanh",
+                 discount: float = 1.0, generator: torch.Generator | None = None):
+        super().__init__(discount)
         layers: list[nn.Module] = []
         width = obs_dim + 1
         for h in hidden:
@@ -78,6 +274,7 @@ class MLPBaseline(nn.Module):
         self.register_buffer("target_std", torch.ones(()))
         self.epochs, self.minibatch = epochs, minibatch
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.generator = generator
 
     @staticmethod
     def features(obs: torch.Tensor) -> torch.Tensor:
@@ -86,16 +283,16 @@ class MLPBaseline(nn.Module):
         return torch.cat([obs, t.expand(*obs.shape[:-1], 1)], -1)
 
     @torch.no_grad()
-    def predict(self, obs: torch.Tensor) -> torch.Tensor:
+    def predict(self, traj) -> torch.Tensor:
         """Baseline values ``[H, N]`` for observations ``[H, N, obs_dim]``."""
-        out = self.net(self.features(obs)).squeeze(-1)
+        out = self.net(self.features(traj.obs)).squeeze(-1)
         return out * self.target_std + self.target_mean
 
-    def fit(self, obs: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor,
-            generator: torch.Generator | None = None) -> float:
+    def fit(self, traj, targets: torch.Tensor | None = None) -> float:
         """Regress on ``targets`` ``[H, N]`` at unmasked steps; returns the final MSE."""
-        m = mask.bool()
-        x = self.features(obs)[m]
+        targets = self.targets(traj) if targets is None else targets
+        m = traj.mask.bool()
+        x = self.features(traj.obs)[m]
         y = targets[m]
         if len(y) == 0:
             return float("nan")
@@ -104,7 +301,7 @@ class MLPBaseline(nn.Module):
         y = (y - self.target_mean) / self.target_std
         loss = torch.zeros(())
         for _ in range(self.epochs):
-            perm = torch.randperm(len(y), generator=generator)
+            perm = torch.randperm(len(y), generator=self.generator)
             for i in range(0, len(y), self.minibatch):
                 idx = perm[i:i + self.minibatch]
                 loss = (self.net(x[idx]).squeeze(-1) - y[idx]).pow(2).mean()
@@ -114,10 +311,17 @@ class MLPBaseline(nn.Module):
         return loss.item()
 
 
-def normalize(adv: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Standardize advantages over the unmasked steps (masked steps stay 0)."""
-    m = mask.bool()
-    if m.sum() < 2:
-        return adv * mask
-    v = adv[m]
-    return (adv - v.mean()) / (v.std() + 1e-8) * mask
+def make_baseline(kind: str, obs_dim: int, horizon: int, discount: float, *,
+                  hidden: tuple[int, ...] = (64, 64), lr: float = 1e-3, epochs: int = 5,
+                  reg: float = 1e-5, generator: torch.Generator | None = None) -> Baseline:
+    """Build the baseline named ``kind`` (one of `BASELINES`)."""
+    if kind == "none":
+        return NoBaseline(discount)
+    if kind == "time-mean":
+        return TimeMeanBaseline(horizon, discount)
+    if kind == "linear":
+        return LinearBaseline(obs_dim, horizon, discount, reg)
+    if kind == "mlp":
+        return MLPBaseline(obs_dim, tuple(hidden), lr, epochs, discount=discount,
+                           generator=generator)
+    raise ValueError(f"unknown baseline {kind!r}; choose one of {', '.join(BASELINES)}")

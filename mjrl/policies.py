@@ -1,13 +1,41 @@
-"""Gaussian policies with analytic log-probabilities.
+"""Gaussian policies with analytic log-probabilities and analytic scores.
 
-A policy maps an observation o ``[..., obs_dim]`` to the mean mu(o) of a
-diagonal Gaussian over actions, with log standard deviations log sigma:
+Every policy here is a diagonal Gaussian over actions. Given the partial
+trajectory tau_h (for a memoryless policy just the observation o_h) it has a
+mean mu and a log standard deviation log sigma, and
 
-    log pi(a | o) = sum_i [ -(a_i - mu_i)^2 / (2 sigma_i^2) - log sigma_i - log(2 pi) / 2 ]
+    log pi(a | tau_h) = sum_i [ -(a_i - mu_i)^2 / (2 sigma_i^2) - log sigma_i - log(2 pi) / 2 ]
 
-The sampled action a is what gets scored; clipping to the actuator
-``ctrlrange`` happens in the simulator, so the score d/dtheta log pi(a | o)
-stays exact.
+The notes' *action score* g_theta(a, tau_h) = d/dtheta log pi(a | tau_h) has a
+closed form in the Gaussian's parameters,
+
+    d log pi / d mu_i        = (a_i - mu_i) / sigma_i^2
+    d log pi / d log sigma_i = (a_i - mu_i)^2 / sigma_i^2 - 1
+
+and `score` chains it through the layers producing mu and log sigma.
+
+**Actions outside the actuator range.** The sampled action a is what gets
+scored; clipping to the actuator ``ctrlrange`` happens in the simulator, after
+the policy. The score therefore stays exact: clipping is part of the
+environment, whose probabilities do not depend on theta.
+
+The policy classes (all share `GaussianPolicy`; none is a copy of another):
+
+| class | mean mu | sees |
+|---|---|---|
+| `GaussianMLP` | MLP(o_h) | the current observation (memoryless, stationary) |
+| `GaussianLinear` | W o_h + b (the MLP with no hidden layer) | the current observation |
+| `TimeVaryingGaussian` | MLP(o_h, phi(h)) | observation and time features phi(h) (nonstationary) |
+| `OpenLoopGaussian` | m_h, one learnable mean per step | only the step index h (open loop) |
+| `RecurrentGaussian` | linear(GRU/LSTM state) | the whole history o_1..o_h (stateful) |
+
+Sequences are time-major: ``obs`` ``[H, N, obs_dim]`` starts at step h = 0 of
+every episode. `log_prob(obs, act)` and `score(obs, act)` take such sequences;
+memoryless policies also accept any ``[..., obs_dim]`` batch.
+
+A rollout calls `act(obs_h)` for memoryless stationary policies (the fast path)
+and `step(obs_h, h, memory)` for the rest (``sequential = True``); the memory
+(recurrent state) starts from `initial_memory(n)` at every episode start.
 """
 
 from __future__ import annotations
@@ -21,6 +49,8 @@ LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 
+POLICIES = ("mlp", "linear", "time-varying", "open-loop", "gru", "lstm")
+
 
 def gaussian_log_prob(action: torch.Tensor, mean: torch.Tensor,
                       log_std: torch.Tensor) -> torch.Tensor:
@@ -29,55 +59,397 @@ def gaussian_log_prob(action: torch.Tensor, mean: torch.Tensor,
     return (-0.5 * z.pow(2) - log_std - LOG_SQRT_2PI).sum(-1)
 
 
-class GaussianMLP(nn.Module):
-    """mu(o) = MLP(o); a state-independent, learnable log sigma.
+def gaussian_score(action: torch.Tensor, mean: torch.Tensor,
+                   log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Closed-form (d log pi / d mu, d log pi / d log sigma), each ``[..., act_dim]``."""
+    z = (action - mean) * torch.exp(-log_std)
+    return z * torch.exp(-log_std), z.pow(2) - 1.0
 
-    Args:
-        obs_dim, act_dim: sizes of o and a.
-        hidden: hidden layer sizes, e.g. (64, 64).
-        activation: "tanh", "relu" or "elu".
-        init_log_std: initial value of every log sigma_i.
-        min_log_std, max_log_std: log sigma is clamped into this range.
+
+def _activation_grad(name: str, pre: torch.Tensor, post: torch.Tensor) -> torch.Tensor:
+    """f'(u) for the activation f, from its input u and output f(u)."""
+    if name == "tanh":
+        return 1.0 - post.pow(2)
+    if name == "relu":
+        return (pre > 0).to(pre.dtype)
+    return torch.where(pre > 0, torch.ones_like(pre), post + 1.0)  # elu, alpha = 1
+
+
+def _outer(delta: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """Per-sample weight gradient delta x^T, ``[..., out, in]``."""
+    return delta.unsqueeze(-1) * x.unsqueeze(-2)
+
+
+class GaussianPolicy(nn.Module):
+    """What every Gaussian policy shares: log-std handling, sampling, log pi, score.
+
+    Subclasses implement ``_features(obs)`` -> (trunk output z ``[..., width]``,
+    a cache for the score) and ``_trunk_score(cache, delta_z)`` -> per-parameter
+    scores of the trunk, given delta_z = d log pi / d z. The Gaussian head
+    (mu = W z + b; log sigma a free vector or a second linear head on z) and
+    its closed-form score live here.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),
-                 activation: str = "tanh", init_log_std: float = -0.5,
-                 min_log_std: float = -5.0, max_log_std: float = 2.0):
-        super().__init__()
-        layers: list[nn.Module] = []
-        width = obs_dim
-        for h in hidden:
-            layers += [nn.Linear(width, h), ACTIVATIONS[activation]()]
-            width = h
-        out = nn.Linear(width, act_dim)
-        # A small last layer starts the policy near mu = 0, which keeps early
-        # exploration governed by sigma rather than by a random mean.
-        nn.init.uniform_(out.weight, -1e-3, 1e-3)
-        nn.init.zeros_(out.bias)
-        layers.append(out)
-        self.mean_net = nn.Sequential(*layers)
-        self.log_std_param = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+    sequential = False
+
+    def _init_head(self, width: int, act_dim: int, init_log_std: float,
+                   min_log_std: float, max_log_std: float, state_dependent_std: bool):
+        if not min_log_std < max_log_std:
+            raise ValueError("min_log_std must be below max_log_std")
+        self.state_dependent_std = bool(state_dependent_std)
+        if self.state_dependent_std:
+            self.log_std_head = nn.Linear(width, act_dim)
+            nn.init.uniform_(self.log_std_head.weight, -1e-3, 1e-3)
+            nn.init.constant_(self.log_std_head.bias, float(init_log_std))
+        else:
+            self.log_std_param = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
         self.min_log_std, self.max_log_std = float(min_log_std), float(max_log_std)
-        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.act_dim = act_dim
+
+    # -- the distribution ----------------------------------------------------
+    def _raw_log_std(self, z: torch.Tensor) -> torch.Tensor:
+        return self.log_std_head(z) if self.state_dependent_std else self.log_std_param
 
     @property
     def log_std(self) -> torch.Tensor:
+        """The state-independent log sigma ``[act_dim]`` (bounded)."""
+        if self.state_dependent_std:
+            raise AttributeError("log sigma depends on the state; use distribution(obs)")
         return self.log_std_param.clamp(self.min_log_std, self.max_log_std)
 
+    def distribution(self, obs: torch.Tensor, steps: torch.Tensor | None = None
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mu, log sigma) for ``obs``; log sigma broadcasts against mu.
+
+        ``steps`` (the step index h of each sample) matters only to the
+        time-indexed policies; by default ``obs`` is time-major from h = 0.
+        """
+        z, _ = self._features(obs, steps)
+        mean = self.mean_layer(z)
+        return mean, self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action mu(o), ``[..., act_dim]``."""
-        return self.mean_net(obs)
+        """The mean action mu, ``[..., act_dim]`` (the deterministic mode)."""
+        return self.distribution(obs)[0]
 
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """log pi(a | o), ``[...]``."""
-        return gaussian_log_prob(action, self(obs), self.log_std)
+        """log pi(a_h | tau_h), ``[...]`` for ``obs`` ``[..., obs_dim]``."""
+        mean, log_std = self.distribution(obs)
+        return gaussian_log_prob(action, mean, log_std)
+
+    @torch.no_grad()
+    def mean_log_std(self, obs: torch.Tensor) -> float:
+        """Average log sigma (over ``obs`` when it depends on the state)."""
+        if not self.state_dependent_std:
+            return float(self.log_std.mean())
+        return float(self.distribution(obs)[1].mean())
+
+    # -- acting --------------------------------------------------------------
+    @staticmethod
+    def _sample(mean, log_std, generator, deterministic):
+        if deterministic:
+            return mean
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        return mean + torch.exp(log_std) * noise
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
             deterministic: bool = False) -> torch.Tensor:
-        """Sample a ~ pi(. | o), or return mu(o) when ``deterministic``."""
-        mean = self(obs)
-        if deterministic:
-            return mean
-        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
-        return mean + torch.exp(self.log_std) * noise
+        """Sample a ~ pi(. | o), or return mu(o) when ``deterministic`` (memoryless only)."""
+        mean, log_std = self.distribution(obs)
+        return self._sample(mean, log_std, generator, deterministic)
+
+    def initial_memory(self, n: int):
+        """The memory at the start of an episode (None for a memoryless policy)."""
+        return None
+
+    @torch.no_grad()
+    def step(self, obs: torch.Tensor, h: int, memory, generator: torch.Generator | None = None,
+             deterministic: bool = False):
+        """One control step of a rollout: (a_h ``[N, act_dim]``, next memory)."""
+        return self.act(obs, generator, deterministic), memory
+
+    # -- the analytic score --------------------------------------------------
+    def score(self, obs: torch.Tensor, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        """g = d/dtheta log pi(a | tau_h) per sample.
+
+        Returns ``{parameter name: [..., *parameter.shape]}`` for every
+        parameter, one score per sample (the leading dims of ``obs``). The
+        Gaussian head (mean layer, log sigma) is closed form here; the trunk
+        producing z comes from ``_trunk_score``.
+        """
+        z, cache = self._features(obs)
+        out, delta_z = self._head_score(z.detach(), action)
+        out.update(self._trunk_score(cache, z, delta_z))
+        return out
+
+    @torch.no_grad()
+    def _head_score(self, z: torch.Tensor, action: torch.Tensor):
+        """Scores of mu = W z + b and log sigma, and delta_z = d log pi / d z."""
+        mean = self.mean_layer(z)
+        raw = self._raw_log_std(z)
+        log_std = raw.clamp(self.min_log_std, self.max_log_std)
+        s_mu, s_ls = gaussian_score(action, mean, log_std)
+        # The clamp passes the gradient only inside the bounds.
+        inside = ((raw >= self.min_log_std) & (raw <= self.max_log_std)).to(s_ls.dtype)
+        s_ls = s_ls * inside
+        out = {"mean_layer.weight": _outer(s_mu, z), "mean_layer.bias": s_mu}
+        delta_z = s_mu @ self.mean_layer.weight
+        if self.state_dependent_std:
+            out["log_std_head.weight"] = _outer(s_ls, z)
+            out["log_std_head.bias"] = s_ls
+            delta_z = delta_z + s_ls @ self.log_std_head.weight
+        else:
+            out["log_std_param"] = s_ls.expand(mean.shape)
+        return out, delta_z
+
+
+class GaussianMLP(GaussianPolicy):
+    """mu(o) = MLP(o); log sigma state-independent (default) or a linear head on the trunk.
+
+    Args:
+        obs_dim, act_dim: sizes of o and a.
+        hidden: hidden layer sizes, e.g. (64, 64); () gives an affine policy.
+        activation: "tanh", "relu" or "elu".
+        init_log_std: initial value of every log sigma_i.
+        min_log_std, max_log_std: log sigma is clamped into this range.
+        state_dependent_std: log sigma(o) = W' z(o) + b' on the last hidden layer.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),
+                 activation: str = "tanh", init_log_std: float = -0.5,
+                 min_log_std: float = -5.0, max_log_std: float = 2.0,
+                 state_dependent_std: bool = False):
+        super().__init__()
+        self.activation = activation
+        self.trunk = nn.ModuleList()
+        width = self._input_dim(obs_dim)
+        for h in hidden:
+            self.trunk.append(nn.Linear(width, h))
+            width = h
+        self.mean_layer = nn.Linear(width, act_dim)
+        # A small last layer starts the policy near mu = 0, which keeps early
+        # exploration governed by sigma rather than by a random mean.
+        nn.init.uniform_(self.mean_layer.weight, -1e-3, 1e-3)
+        nn.init.zeros_(self.mean_layer.bias)
+        self._init_head(width, act_dim, init_log_std, min_log_std, max_log_std,
+                        state_dependent_std)
+        self.obs_dim = obs_dim
+
+    def _input_dim(self, obs_dim: int) -> int:
+        return obs_dim
+
+    def _inputs(self, obs: torch.Tensor, steps: torch.Tensor | None = None) -> torch.Tensor:
+        return obs
+
+    def _features(self, obs, steps=None):
+        x = self._inputs(obs, steps)
+        cache = [(x, None)]
+        act = ACTIVATIONS[self.activation]()
+        for layer in self.trunk:
+            u = layer(x)
+            x = act(u)
+            cache.append((x, u))
+        return x, cache
+
+    def _trunk_score(self, cache, z, delta_z):
+        """Backpropagation written out: delta_u = delta_z * f'(u); dW = delta_u x^T."""
+        out = {}
+        with torch.no_grad():
+            for k in reversed(range(len(self.trunk))):
+                post, pre = cache[k + 1]
+                delta_u = delta_z * _activation_grad(self.activation, pre, post)
+                x_in = cache[k][0]
+                out[f"trunk.{k}.weight"] = _outer(delta_u, x_in)
+                out[f"trunk.{k}.bias"] = delta_u
+                delta_z = delta_u @ self.trunk[k].weight
+        return out
+
+
+class GaussianLinear(GaussianMLP):
+    """An affine policy mu(o) = W o + b: `GaussianMLP` with no hidden layer."""
+
+    def __init__(self, obs_dim: int, act_dim: int, init_log_std: float = -0.5,
+                 min_log_std: float = -5.0, max_log_std: float = 2.0,
+                 state_dependent_std: bool = False):
+        super().__init__(obs_dim, act_dim, (), "tanh", init_log_std, min_log_std, max_log_std,
+                         state_dependent_std)
+
+
+def time_features(h: torch.Tensor, horizon: int) -> torch.Tensor:
+    """phi(h) = (t, t^2, t^3) with t = h / H, ``[..., 3]``."""
+    t = (h.to(torch.float32) / float(horizon)).unsqueeze(-1)
+    return torch.cat([t, t.pow(2), t.pow(3)], -1)
+
+
+def _steps_like(obs: torch.Tensor) -> torch.Tensor:
+    """Step index h of each sample of a time-major ``[H, N, d]`` (or ``[H, d]``) batch."""
+    if obs.dim() < 2:
+        raise ValueError("a time-indexed policy needs time-major observations [H, N, obs_dim]")
+    H = obs.shape[0]
+    return torch.arange(H).view(H, *([1] * (obs.dim() - 2))).expand(obs.shape[:-1])
+
+
+class TimeVaryingGaussian(GaussianMLP):
+    """Nonstationary: mu = MLP(o_h, phi(h)), the time step enters as features phi(h).
+
+    ``obs`` passed to `log_prob`/`score` must be time-major, starting at h = 0.
+    Steps at or past ``horizon`` see t >= 1 (the features extrapolate).
+    """
+
+    sequential = True
+    N_TIME_FEATURES = 3
+
+    def __init__(self, obs_dim: int, act_dim: int, horizon: int, **kw):
+        self.horizon = int(horizon)
+        super().__init__(obs_dim, act_dim, **kw)
+
+    def _input_dim(self, obs_dim: int) -> int:
+        return obs_dim + self.N_TIME_FEATURES
+
+    def _inputs(self, obs: torch.Tensor, steps: torch.Tensor | None = None) -> torch.Tensor:
+        steps = _steps_like(obs) if steps is None else steps
+        return torch.cat([obs, time_features(steps, self.horizon).to(obs.dtype)], -1)
+
+    @torch.no_grad()
+    def step(self, obs, h, memory, generator=None, deterministic=False):
+        mean, log_std = self.distribution(obs, torch.full(obs.shape[:-1], h, dtype=torch.long))
+        return self._sample(mean, log_std, generator, deterministic), memory
+
+
+class OpenLoopGaussian(GaussianPolicy):
+    """Open loop: mu_h = m_h, one learnable mean action per time step; observations ignored.
+
+    The mean table ``mean_table`` is ``[H, act_dim]``; steps at or past H
+    use the last row. The log sigma is state-independent.
+    """
+
+    sequential = True
+
+    def __init__(self, obs_dim: int, act_dim: int, horizon: int, init_log_std: float = -0.5,
+                 min_log_std: float = -5.0, max_log_std: float = 2.0):
+        super().__init__()
+        self.horizon, self.obs_dim = int(horizon), obs_dim
+        self.mean_table = nn.Parameter(torch.zeros(self.horizon, act_dim))
+        self._init_head(0, act_dim, init_log_std, min_log_std, max_log_std, False)
+
+    def _rows(self, steps: torch.Tensor) -> torch.Tensor:
+        return self.mean_table[steps.clamp(max=self.horizon - 1)]
+
+    def distribution(self, obs, steps=None):
+        mean = self._rows(_steps_like(obs) if steps is None else steps)
+        return mean, self.log_std.expand(mean.shape)
+
+    @torch.no_grad()
+    def step(self, obs, h, memory, generator=None, deterministic=False):
+        mean = self._rows(torch.full(obs.shape[:-1], h, dtype=torch.long))
+        return self._sample(mean, self.log_std, generator, deterministic), memory
+
+    def score(self, obs, action):
+        """d log pi / d m_k = [h == k] (a - m_h) / sigma^2; d / d log sigma as usual."""
+        with torch.no_grad():
+            steps = _steps_like(obs)
+            mean, log_std = self.distribution(obs)
+            s_mu, s_ls = gaussian_score(action, mean, log_std)
+            raw = self.log_std_param
+            inside = ((raw >= self.min_log_std) & (raw <= self.max_log_std)).to(s_ls.dtype)
+            onehot = nn.functional.one_hot(steps.clamp(max=self.horizon - 1), self.horizon)
+            table = onehot.to(s_mu.dtype).unsqueeze(-1) * s_mu.unsqueeze(-2)
+            return {"mean_table": table, "log_std_param": s_ls * inside}
+
+
+class RecurrentGaussian(GaussianPolicy):
+    """Stateful: z_h = GRU/LSTM(z_{h-1}, o_h), mu = W z_h + b, z_0 = 0 at episode start.
+
+    `log_prob(obs, act)` runs the recurrent cell over the whole time-major
+    sequence, so the REINFORCE gradient flows back through every earlier step
+    (backpropagation through time). In a rollout, `step` carries the memory.
+    """
+
+    sequential = True
+
+    def __init__(self, obs_dim: int, act_dim: int, cell: str = "gru", size: int = 64,
+                 init_log_std: float = -0.5, min_log_std: float = -5.0,
+                 max_log_std: float = 2.0, state_dependent_std: bool = False):
+        super().__init__()
+        if cell not in ("gru", "lstm"):
+            raise ValueError(f"cell must be 'gru' or 'lstm', not {cell!r}")
+        self.cell, self.size, self.obs_dim = cell, int(size), obs_dim
+        self.rnn = (nn.GRU if cell == "gru" else nn.LSTM)(obs_dim, self.size)
+        self.mean_layer = nn.Linear(self.size, act_dim)
+        nn.init.uniform_(self.mean_layer.weight, -1e-3, 1e-3)
+        nn.init.zeros_(self.mean_layer.bias)
+        self._init_head(self.size, act_dim, init_log_std, min_log_std, max_log_std,
+                        state_dependent_std)
+
+    def initial_memory(self, n: int):
+        zero = torch.zeros(1, n, self.size)
+        return (zero, zero.clone()) if self.cell == "lstm" else zero
+
+    def _features(self, obs, steps=None):
+        seq = obs if obs.dim() == 3 else obs.unsqueeze(1)
+        z, _ = self.rnn(seq, self.initial_memory(seq.shape[1]))
+        z = z if obs.dim() == 3 else z.squeeze(1)
+        return z, obs
+
+    @torch.no_grad()
+    def step(self, obs, h, memory, generator=None, deterministic=False):
+        z, memory = self.rnn(obs.unsqueeze(0), memory)
+        z = z.squeeze(0)
+        mean = self.mean_layer(z)
+        log_std = self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
+        return self._sample(mean, log_std, generator, deterministic), memory
+
+    def act(self, obs, generator=None, deterministic=False):
+        raise TypeError("a recurrent policy acts through step(obs, h, memory)")
+
+    def _trunk_score(self, cache, z, delta_z, chunk: int = 64):
+        """The recurrent core's score, back through time with autograd.
+
+        d log pi_h / d w = delta_z_h . d z_h / d w sums the weight's effect on
+        z_h through every earlier step k <= h. One batched vector-Jacobian
+        product per chunk of episodes gives every (h, n) sample its own row
+        (for checking; training differentiates the summed surrogate once).
+        """
+        obs = cache
+        seq, d = (obs, delta_z) if obs.dim() == 3 else (obs.unsqueeze(1), delta_z.unsqueeze(1))
+        H, N = seq.shape[:2]
+        names, params = zip(*self.rnn.named_parameters(), strict=True)
+        parts = []
+        for n0 in range(0, N, chunk):
+            k = min(chunk, N - n0)
+            with torch.enable_grad():
+                zc, _ = self.rnn(seq[:, n0:n0 + k], self.initial_memory(k))
+            rows = torch.zeros(H * k, H, k, self.size, dtype=zc.dtype)
+            h_idx = torch.arange(H).repeat_interleave(k)
+            n_idx = torch.arange(k).repeat(H)
+            rows[torch.arange(H * k), h_idx, n_idx] = d[:, n0:n0 + k].reshape(H * k, -1)
+            grads = torch.autograd.grad(zc, params, rows, is_grads_batched=True)
+            parts.append([g.reshape(H, k, *g.shape[1:]) for g in grads])
+        out = {}
+        for j, name in enumerate(names):
+            g = torch.cat([part[j] for part in parts], 1)
+            out[f"rnn.{name}"] = g if obs.dim() == 3 else g.squeeze(1)
+        return out
+
+
+def make_policy(kind: str, obs_dim: int, act_dim: int, horizon: int, *,
+                hidden: tuple[int, ...] = (64, 64), activation: str = "tanh",
+                init_log_std: float = -0.5, min_log_std: float = -5.0,
+                max_log_std: float = 2.0, state_dependent_std: bool = False,
+                rnn_size: int = 64) -> GaussianPolicy:
+    """Build the policy class named ``kind`` (one of `POLICIES`)."""
+    std = dict(init_log_std=init_log_std, min_log_std=min_log_std, max_log_std=max_log_std)
+    if kind == "open-loop":
+        return OpenLoopGaussian(obs_dim, act_dim, horizon, **std)
+    std["state_dependent_std"] = state_dependent_std
+    if kind == "mlp":
+        return GaussianMLP(obs_dim, act_dim, tuple(hidden), activation, **std)
+    if kind == "linear":
+        return GaussianLinear(obs_dim, act_dim, **std)
+    if kind == "time-varying":
+        return TimeVaryingGaussian(obs_dim, act_dim, horizon, hidden=tuple(hidden),
+                                   activation=activation, **std)
+    if kind in ("gru", "lstm"):
+        return RecurrentGaussian(obs_dim, act_dim, kind, rnn_size, **std)
+    raise ValueError(f"unknown policy {kind!r}; choose one of {', '.join(POLICIES)}")

@@ -1,12 +1,16 @@
 """The REINFORCE gradient and update step.
 
-With advantages A[h, n] (cost-to-go minus baseline), the gradient estimate of
-J(theta) = E[c(tau)] is
+With per-step weights Psi[h, n] from `mjrl.estimators.psi` (total cost,
+cost-to-go or advantage: the three forms of the policy-gradient theorem), the
+gradient estimate of J(theta) = E[c(tau)] is
 
-    g = mean_n sum_h mask[h, n] A[h, n] d/dtheta log pi(a[h, n] | o[h, n])
+    g = mean_n sum_h mask[h, n] Psi[h, n] g_theta(a[h, n], tau[h, n])
 
-obtained as the gradient of the surrogate L(theta) = mean_n sum_h mask A log pi.
-Cost is minimized: theta <- theta - eta g (here through the optimizer).
+with the action score g_theta = d/dtheta log pi. Two equivalent ways:
+`gradient_samples` takes explicit scores ``[H, N, P]`` (the tabular checks,
+`GaussianPolicy.score`); `surrogate` is L(theta) = mean_n sum_h mask Psi log pi,
+whose autograd gradient is g (training). Cost is minimized:
+theta <- theta - eta g (`sgd_step`, or through a torch optimizer: SGD or Adam).
 A non-finite loss or gradient skips the update rather than poisoning theta.
 """
 
@@ -19,8 +23,35 @@ import torch
 from mjrl.rollout import Trajectories
 
 
+def gradient_samples(psi: torch.Tensor, scores: torch.Tensor,
+                     mask: torch.Tensor) -> torch.Tensor:
+    """Per-trajectory gradient samples g_n = sum_h mask Psi_h g_h, ``[N, P]``.
+
+    ``psi``, ``mask``: ``[H, N]``; ``scores``: ``[H, N, P]``.
+    """
+    return ((psi * mask).unsqueeze(-1) * scores).sum(0)
+
+
+def sgd_step(theta: torch.Tensor, g: torch.Tensor, lr: float) -> torch.Tensor:
+    """The notes' update theta_{t+1} = theta_t - eta g_t."""
+    return theta - lr * g
+
+
+def make_optimizer(name: str, params, lr: float) -> torch.optim.Optimizer:
+    """"sgd" (theta <- theta - eta g, the notes' rule) or "adam"."""
+    if name == "sgd":
+        return torch.optim.SGD(params, lr=lr)
+    if name == "adam":
+        return torch.optim.Adam(params, lr=lr)
+    raise ValueError(f"optimizer must be 'sgd' or 'adam', not {name!r}")
+
+
 def surrogate(policy, traj: Trajectories, advantages: torch.Tensor) -> torch.Tensor:
-    """L(theta) = mean_n sum_h mask A log pi(a | o); its gradient is g."""
+    """L(theta) = mean_n sum_h mask Psi log pi(a_h | tau_h); its gradient is g.
+
+    ``traj.obs`` is time-major from h = 0, so time-indexed and recurrent
+    policies see each episode's whole history (the gradient flows through it).
+    """
     logp = policy.log_prob(traj.obs, traj.act)  # [H, N]
     return (traj.mask * advantages.detach() * logp).sum(0).mean()
 

@@ -78,7 +78,10 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
     """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
 
     Args:
-        policy: a module with ``act(obs, generator, deterministic)``.
+        policy: a module with ``act(obs, generator, deterministic)``; a policy with
+            ``sequential = True`` (time-varying, open-loop, recurrent) is driven by
+            ``step(obs, h, memory, ...)`` instead, its memory starting from
+            ``initial_memory(N)`` at the episode start.
         sim: the batch simulator; it is reset from ``rng``.
         normalizer: maps raw observations to the policy's inputs (not updated here).
         rng: numpy generator for the initial states.
@@ -98,13 +101,19 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
     alive = np.ones(N, dtype=bool)
     terminated = np.zeros(N, dtype=bool)
 
+    sequential = getattr(policy, "sequential", False)
+    memory = policy.initial_memory(N) if sequential else None
     state = sim.reset(rng)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
         qpos[h], time[h] = state.qpos, state.time
         raw_obs[h] = o
         obs[h] = normalizer(o)
-        a = policy.act(obs[h], generator=generator, deterministic=deterministic)
+        if sequential:
+            a, memory = policy.step(obs[h], h, memory, generator=generator,
+                                    deterministic=deterministic)
+        else:
+            a = policy.act(obs[h], generator=generator, deterministic=deterministic)
         act[h] = a
         a_np = a.double().numpy()
         next_state = sim.step(a_np)

@@ -22,10 +22,10 @@ import torch
 from mjrl import checkpoint, registry
 from mjrl.config import TrainConfig, to_toml
 from mjrl.errors import CheckpointError, RunDirError, TrainingError
-from mjrl.estimators import MLPBaseline, cost_to_go, explained_variance, normalize
+from mjrl.estimators import Baseline, explained_variance, make_baseline, normalize, psi
 from mjrl.normalizer import ObsNormalizer
-from mjrl.policies import GaussianMLP
-from mjrl.reinforce import update
+from mjrl.policies import GaussianPolicy, make_policy
+from mjrl.reinforce import make_optimizer, update
 from mjrl.rollout import sample
 from mjrl.sim import BatchSim, available_cores
 
@@ -38,8 +38,8 @@ class Learner:
 
     config: TrainConfig
     task: object
-    policy: GaussianMLP
-    baseline: MLPBaseline
+    policy: GaussianPolicy
+    baseline: Baseline
     normalizer: ObsNormalizer
     optimizer: torch.optim.Optimizer
     rng: np.random.Generator  # initial states
@@ -64,7 +64,7 @@ class Learner:
             "iteration": self.iteration,
             "policy": self.policy.state_dict(),
             "baseline": self.baseline.state_dict(),
-            "baseline_optimizer": self.baseline.optimizer.state_dict(),
+            "baseline_optimizer": _optimizer_state(self.baseline),
             "normalizer": self.normalizer.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "rng": json.dumps(self.rng.bit_generator.state),
@@ -81,7 +81,8 @@ class Learner:
             )
         self.policy.load_state_dict(sd["policy"])
         self.baseline.load_state_dict(sd["baseline"])
-        self.baseline.optimizer.load_state_dict(sd["baseline_optimizer"])
+        if hasattr(self.baseline, "optimizer"):
+            self.baseline.optimizer.load_state_dict(sd["baseline_optimizer"])
         self.normalizer.load_state_dict(sd["normalizer"])
         self.optimizer.load_state_dict(sd["optimizer"])
         self.rng.bit_generator.state = json.loads(sd["rng"])
@@ -96,18 +97,31 @@ def build(config: TrainConfig) -> Learner:
     task = registry.make(config.task)
     seeds = np.random.SeedSequence(config.seed).spawn(4)
     torch.manual_seed(int(seeds[0].generate_state(1)[0]))
-    policy = GaussianMLP(task.obs_dim, task.act_dim, tuple(config.hidden), config.activation,
-                         config.init_log_std)
-    baseline = MLPBaseline(task.obs_dim, tuple(config.baseline_hidden), config.baseline_lr,
-                           config.baseline_epochs)
-    normalizer = ObsNormalizer(task.obs_dim, enabled=config.normalize_obs)
-    optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    horizon = config.horizon or task.horizon
+    discount = task.discount if config.discount < 0 else config.discount
 
     def gen(s):
         return torch.Generator().manual_seed(int(s.generate_state(1)[0]))
 
+    fit_gen = gen(seeds[3])
+    policy = make_policy(config.policy, task.obs_dim, task.act_dim, horizon,
+                         hidden=tuple(config.hidden), activation=config.activation,
+                         init_log_std=config.init_log_std, min_log_std=config.min_log_std,
+                         max_log_std=config.max_log_std,
+                         state_dependent_std=config.state_dependent_std,
+                         rnn_size=config.rnn_size)
+    baseline = make_baseline(config.baseline, task.obs_dim, horizon, discount,
+                             hidden=tuple(config.baseline_hidden), lr=config.baseline_lr,
+                             epochs=config.baseline_epochs, reg=config.baseline_reg,
+                             generator=fit_gen)
+    normalizer = ObsNormalizer(task.obs_dim, enabled=config.normalize_obs)
+    optimizer = make_optimizer(config.optimizer, policy.parameters(), config.lr)
     return Learner(config, task, policy, baseline, normalizer, optimizer,
-                   np.random.default_rng(seeds[1]), gen(seeds[2]), gen(seeds[3]))
+                   np.random.default_rng(seeds[1]), gen(seeds[2]), fit_gen)
+
+
+def _optimizer_state(baseline) -> dict:
+    return baseline.optimizer.state_dict() if hasattr(baseline, "optimizer") else {}
 
 
 def load_learner(path: str | Path) -> Learner:
@@ -130,15 +144,17 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
     traj = sample(learner.policy, sim, learner.normalizer, learner.rng, learner.action_gen,
                   horizon=learner.horizon)
     t_sample = time.perf_counter() - t0
-    # Finite-horizon objective: nothing is owed after step H.
-    ctg = cost_to_go(traj.cost, traj.mask, learner.discount)
-    baseline = learner.baseline.predict(traj.obs)
-    adv = (ctg - baseline) * traj.mask
-    if cfg.normalize_advantages:
-        adv = normalize(adv, traj.mask)
-    stats = update(learner.policy, learner.optimizer, traj, adv, cfg.max_grad_norm or None)
+    # Finite-horizon objective: nothing is owed after step H (truncation), nor
+    # after a termination. Psi_h is the chosen form's weight of the score at h.
+    baseline = learner.baseline.predict(traj)
+    weights = psi(traj.cost, traj.mask, learner.discount, cfg.estimator, cfg.discount_from,
+                  baseline=baseline, gae_lambda=cfg.gae_lambda, terminated=traj.terminated)
+    if cfg.normalize_advantages and cfg.estimator == "advantage":
+        weights = normalize(weights, traj.mask)
+    stats = update(learner.policy, learner.optimizer, traj, weights, cfg.max_grad_norm or None)
+    ctg = learner.baseline.targets(traj)
     ev = explained_variance(baseline, ctg, traj.mask)
-    learner.baseline.fit(traj.obs, ctg, traj.mask, learner.fit_gen)
+    learner.baseline.fit(traj, ctg)
     learner.normalizer.update(traj.raw_obs[traj.mask.bool()].numpy())
     learner.iteration += 1
     ep_cost = traj.episode_cost
@@ -154,7 +170,7 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
         "loss": stats["loss"],
         "grad_norm": stats["grad_norm"],
         "skipped_update": stats["skipped"],
-        "log_std_mean": float(learner.policy.log_std.mean()),
+        "log_std_mean": learner.policy.mean_log_std(traj.obs),
         "explained_variance": ev,
         "sample_seconds": t_sample,
         "iteration_seconds": time.perf_counter() - t0,
@@ -209,7 +225,7 @@ def prepare_run_dir(run_dir: Path, overwrite: bool) -> Path:
 
 def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: bool = False,
           progress: bool = True) -> TrainResult:
-    """Train a Gaussian MLP policy with REINFORCE and a learned baseline.
+    """Train a Gaussian policy with REINFORCE (by default with a learned MLP baseline).
 
     Writes ``config.toml``, ``metrics.jsonl``, ``checkpoint.pt`` and
     ``episodes.rrd`` into ``run_dir`` (default ``runs/<task>-<timestamp>``).

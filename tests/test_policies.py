@@ -1,6 +1,96 @@
+import pytest
 import torch
 
-from mjrl.policies import GaussianMLP, gaussian_log_prob
+from mjrl.policies import (
+    POLICIES,
+    GaussianLinear,
+    GaussianMLP,
+    OpenLoopGaussian,
+    RecurrentGaussian,
+    TimeVaryingGaussian,
+    gaussian_log_prob,
+    make_policy,
+)
+
+H, N, OBS, ACT = 6, 5, 3, 2
+
+
+def build(kind, **kw):
+    torch.manual_seed(0)
+    return make_policy(kind, OBS, ACT, H, hidden=(7, 5), **kw)
+
+
+def randomize(policy, scale=0.5):
+    """Move every parameter off its initial value so no score term is trivially 0."""
+    g = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for p in policy.parameters():
+            p.add_(scale * torch.randn(p.shape, generator=g))
+
+
+CASES = [(kind, {}) for kind in POLICIES] + [
+    ("mlp", {"state_dependent_std": True}), ("gru", {"state_dependent_std": True}),
+    ("mlp", {"activation": "relu"}), ("mlp", {"activation": "elu"}),
+    ("time-varying", {"state_dependent_std": True}),
+]
+
+
+def autograd_score(policy, obs, act):
+    """d log pi(a[h,n] | tau[h,n]) / d theta, one backward pass per sample."""
+    logp = policy.log_prob(obs, act)
+    names, params = zip(*policy.named_parameters(), strict=True)
+    rows = [torch.autograd.grad(lp, params, retain_graph=True, allow_unused=True)
+            for lp in logp.reshape(-1)]
+    out = {}
+    for j, (name, p) in enumerate(zip(names, params, strict=True)):
+        grads = [r[j] if r[j] is not None else torch.zeros_like(p) for r in rows]
+        out[name] = torch.stack(grads).reshape(*logp.shape, *p.shape)
+    return out
+
+
+@pytest.mark.parametrize("kind,kw", CASES, ids=[f"{k}-{kw}" for k, kw in CASES])
+def test_analytic_score_matches_autograd(kind, kw):
+    policy = build(kind, **kw)
+    randomize(policy)
+    g = torch.Generator().manual_seed(2)
+    obs = torch.randn(H, N, OBS, generator=g)
+    act = 2.0 * torch.randn(H, N, ACT, generator=g)
+    ours = policy.score(obs, act)
+    ref = autograd_score(policy, obs, act)
+    assert set(ours) == set(ref)
+    for name in ref:
+        scale = max(1.0, float(ref[name].abs().max()))  # float32 on large scores
+        torch.testing.assert_close(ours[name], ref[name], atol=1e-5 * scale, rtol=1e-4,
+                                   msg=name)
+
+
+def test_log_std_clamp_zeroes_its_score_outside_the_bounds():
+    policy = GaussianMLP(OBS, ACT, hidden=(4,), min_log_std=-1.0, max_log_std=0.5)
+    with torch.no_grad():
+        policy.log_std_param.copy_(torch.tensor([3.0, 0.0]))  # first above the bound
+    obs, act = torch.randn(H, N, OBS), torch.randn(H, N, ACT)
+    s = policy.score(obs, act)["log_std_param"]
+    assert torch.all(s[..., 0] == 0) and torch.any(s[..., 1] != 0)
+    torch.testing.assert_close(s, autograd_score(policy, obs, act)["log_std_param"])
+
+
+@pytest.mark.parametrize("kind,kw", CASES[:6], ids=list(POLICIES))
+def test_expected_score_is_zero(kind, kw):
+    # E[g(a, tau_h) | tau_h] = 0: fix one history, sample many actions a ~ pi(. | tau_h).
+    policy = build(kind, **kw)
+    randomize(policy)
+    # The recurrent core's per-sample score takes a VJP per sample: fewer samples there.
+    M = 128 if kind in ("gru", "lstm") else 20000
+    obs = torch.randn(H, 1, OBS, generator=torch.Generator().manual_seed(3)).expand(H, M, OBS)
+    with torch.no_grad():
+        mean, log_std = policy.distribution(obs)
+    gen = torch.Generator().manual_seed(4)
+    act = mean + log_std.exp() * torch.randn(mean.shape, generator=gen)
+    for name, s in policy.score(obs, act).items():
+        s = s.reshape(H, M, -1)
+        mean_s, se = s.mean(1), s.std(1) / M ** 0.5
+        z = mean_s / se.clamp_min(1e-12)
+        assert torch.all(z.abs() < 5.0), (name, float(z.abs().max()))
 
 
 def test_log_prob_matches_torch_normal():
@@ -40,3 +130,67 @@ def test_log_std_is_clamped():
     with torch.no_grad():
         policy.log_std_param.fill_(5.0)
     assert policy.log_std.item() == 1.0
+
+
+def test_linear_policy_is_affine_and_shares_the_mlp_code():
+    policy = GaussianLinear(OBS, ACT)
+    assert isinstance(policy, GaussianMLP) and len(policy.trunk) == 0
+    randomize(policy)
+    obs = torch.randn(10, OBS)
+    W, b = policy.mean_layer.weight, policy.mean_layer.bias
+    torch.testing.assert_close(policy(obs), obs @ W.T + b)
+
+
+def _rollout(policy, obs, deterministic, seed=5):
+    """What mjrl.rollout does with a sequential policy: step() with carried memory."""
+    gen = torch.Generator().manual_seed(seed)
+    memory = policy.initial_memory(obs.shape[1])
+    acts = []
+    for h in range(obs.shape[0]):
+        a, memory = policy.step(obs[h], h, memory, generator=gen, deterministic=deterministic)
+        acts.append(a)
+    return torch.stack(acts)
+
+
+@pytest.mark.parametrize("kind", POLICIES)
+def test_rollout_steps_agree_with_the_sequence_distribution(kind):
+    # The deterministic rollout reproduces the mean that log_prob scores, step by step,
+    # so what was sampled is exactly what gets scored.
+    policy = build(kind)
+    randomize(policy)
+    obs = torch.randn(H, N, OBS)
+    torch.testing.assert_close(_rollout(policy, obs, True), policy(obs).detach(),
+                               atol=1e-6, rtol=1e-5)
+    a1, a2 = _rollout(policy, obs, False), _rollout(policy, obs, False)
+    torch.testing.assert_close(a1, a2)
+
+
+def test_time_varying_policy_depends_on_the_step():
+    policy = TimeVaryingGaussian(OBS, ACT, H, hidden=(8,))
+    randomize(policy)
+    obs = torch.randn(1, N, OBS).expand(H, N, OBS)  # the same observation at every step
+    mean = policy(obs).detach()
+    assert not torch.allclose(mean[0], mean[-1])
+
+
+def test_open_loop_policy_ignores_observations():
+    policy = OpenLoopGaussian(OBS, ACT, H)
+    randomize(policy)
+    m1, m2 = policy(torch.randn(H, N, OBS)), policy(torch.randn(H, N, OBS))
+    torch.testing.assert_close(m1, m2)
+    torch.testing.assert_close(m1[:, 0], policy.mean_table)
+
+
+@pytest.mark.parametrize("cell", ["gru", "lstm"])
+def test_recurrent_gradient_flows_through_the_whole_sequence(cell):
+    policy = RecurrentGaussian(OBS, ACT, cell, size=8)
+    randomize(policy)
+    obs = torch.randn(H, N, OBS, requires_grad=True)
+    act = torch.randn(H, N, ACT)
+    # log pi at the last step depends on the first observation: memory, and BPTT.
+    (grad,) = torch.autograd.grad(policy.log_prob(obs, act)[-1].sum(), obs)
+    assert grad[0].abs().sum() > 0
+    # Memory resets at episode start: an episode's h = 0 output ignores anything before.
+    m_full = policy(obs).detach()
+    m_alone = policy(obs[:1]).detach()
+    torch.testing.assert_close(m_full[0], m_alone[0])

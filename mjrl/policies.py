@@ -403,34 +403,86 @@ class RecurrentGaussian(GaussianPolicy):
     def act(self, obs, generator=None, deterministic=False):
         raise TypeError("a recurrent policy acts through step(obs, h, memory)")
 
-    def _trunk_score(self, cache, z, delta_z, chunk: int = 64):
-        """The recurrent core's score, back through time with autograd.
+    def _cell_forward(self, seq: torch.Tensor):
+        """Run the cell step by step from zero memory, keeping what BPTT needs.
 
-        d log pi_h / d w = delta_z_h . d z_h / d w sums the weight's effect on
-        z_h through every earlier step k <= h. One batched vector-Jacobian
-        product per chunk of episodes gives every (h, n) sample its own row
-        (for checking; training differentiates the summed surrogate once).
+        PyTorch's equations. GRU (gates r, z, n):
+            r = sig(W_ir x + b_ir + W_hr h + b_hr),  z = sig(W_iz x + ... ),
+            n = tanh(W_in x + b_in + r * (W_hn h + b_hn)),  h' = (1 - z) n + z h.
+        LSTM (gates i, f, g, o): [i f g o] = act(W_ih x + b_ih + W_hh h + b_hh),
+            c' = f c + i g,  h' = o tanh(c').
+        """
+        W_ih, W_hh = self.rnn.weight_ih_l0, self.rnn.weight_hh_l0
+        b_ih, b_hh = self.rnn.bias_ih_l0, self.rnn.bias_hh_l0
+        H, N = seq.shape[:2]
+        h = torch.zeros(N, self.size, dtype=seq.dtype)
+        c = torch.zeros_like(h)
+        steps = []
+        for k in range(H):
+            gi, gh = seq[k] @ W_ih.T + b_ih, h @ W_hh.T + b_hh
+            if self.cell == "gru":
+                ir, iz, inn = gi.chunk(3, -1)
+                hr, hz, hn = gh.chunk(3, -1)
+                r, z = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
+                n = torch.tanh(inn + r * hn)
+                steps.append(dict(x=seq[k], h=h, r=r, z=z, n=n, hn=hn))
+                h = (1 - z) * n + z * h
+            else:
+                i, f, g, o = (gi + gh).chunk(4, -1)
+                i, f, g, o = torch.sigmoid(i), torch.sigmoid(f), torch.tanh(g), torch.sigmoid(o)
+                c_new = f * c + i * g
+                steps.append(dict(x=seq[k], h=h, c=c, i=i, f=f, g=g, o=o, tc=torch.tanh(c_new)))
+                h, c = o * torch.tanh(c_new), c_new
+        return steps
+
+    @torch.no_grad()
+    def _trunk_score(self, cache, z, delta_z):
+        """The recurrent core's score in closed form: backpropagation through time.
+
+        The score at step t is delta_z_t . d z_t / d w, which collects the weight's
+        effect on z_t through every earlier step k <= t. All targets t run
+        backwards together: ``dh[t]`` is d log pi_t / d h_k while k goes H-1 .. 0,
+        and each step adds its outer products into the per-target weight scores.
         """
         obs = cache
         seq, d = (obs, delta_z) if obs.dim() == 3 else (obs.unsqueeze(1), delta_z.unsqueeze(1))
         H, N = seq.shape[:2]
-        names, params = zip(*self.rnn.named_parameters(), strict=True)
-        parts = []
-        for n0 in range(0, N, chunk):
-            k = min(chunk, N - n0)
-            with torch.enable_grad():
-                zc, _ = self.rnn(seq[:, n0:n0 + k], self.initial_memory(k))
-            rows = torch.zeros(H * k, H, k, self.size, dtype=zc.dtype)
-            h_idx = torch.arange(H).repeat_interleave(k)
-            n_idx = torch.arange(k).repeat(H)
-            rows[torch.arange(H * k), h_idx, n_idx] = d[:, n0:n0 + k].reshape(H * k, -1)
-            grads = torch.autograd.grad(zc, params, rows, is_grads_batched=True)
-            parts.append([g.reshape(H, k, *g.shape[1:]) for g in grads])
-        out = {}
-        for j, name in enumerate(names):
-            g = torch.cat([part[j] for part in parts], 1)
-            out[f"rnn.{name}"] = g if obs.dim() == 3 else g.squeeze(1)
-        return out
+        W_hh = self.rnn.weight_hh_l0
+        steps = self._cell_forward(seq)
+        dh = torch.zeros(H, N, self.size, dtype=seq.dtype)  # [target t, n, size]
+        dc = torch.zeros_like(dh)
+        G = W_hh.shape[0]
+        gW_ih = torch.zeros(H, N, G, seq.shape[-1], dtype=seq.dtype)
+        gW_hh = torch.zeros(H, N, G, self.size, dtype=seq.dtype)
+        gb_ih = torch.zeros(H, N, G, dtype=seq.dtype)
+        gb_hh = torch.zeros_like(gb_ih)
+        for k in reversed(range(H)):
+            dh[k] += d[k]  # target k enters at its own output z_k = h_k
+            st = steps[k]
+            if self.cell == "gru":
+                r, zg, n = st["r"], st["z"], st["n"]
+                da_n = dh * (1 - zg) * (1 - n * n)
+                da_z = dh * (st["h"] - n) * zg * (1 - zg)
+                da_r = da_n * st["hn"] * r * (1 - r)
+                d_in = torch.cat([da_r, da_z, da_n], -1)
+                d_hid = torch.cat([da_r, da_z, da_n * r], -1)
+                dh_prev = dh * zg
+            else:
+                i, f, g, o, tc = st["i"], st["f"], st["g"], st["o"], st["tc"]
+                dct = dc + dh * o * (1 - tc * tc)
+                d_in = torch.cat([dct * g * i * (1 - i), dct * st["c"] * f * (1 - f),
+                                  dct * i * (1 - g * g), dh * tc * o * (1 - o)], -1)
+                d_hid = d_in
+                dh_prev = torch.zeros_like(dh)
+                dc = dct * f
+            gW_ih += _outer(d_in, st["x"].expand(H, *st["x"].shape))
+            gb_ih += d_in
+            gW_hh += _outer(d_hid, st["h"].expand(H, *st["h"].shape))
+            gb_hh += d_hid
+            dh = dh_prev + d_hid @ W_hh
+        out = {"rnn.weight_ih_l0": gW_ih, "rnn.weight_hh_l0": gW_hh,
+               "rnn.bias_ih_l0": gb_ih, "rnn.bias_hh_l0": gb_hh}
+        return out if obs.dim() == 3 else {k: v.squeeze(1) for k, v in out.items()}
 
 
 def make_policy(kind: str, obs_dim: int, act_dim: int, horizon: int, *,

@@ -79,8 +79,8 @@ def test_expected_score_is_zero(kind, kw):
     # E[g(a, tau_h) | tau_h] = 0: fix one history, sample many actions a ~ pi(. | tau_h).
     policy = build(kind, **kw)
     randomize(policy)
-    # The recurrent core's per-sample score takes a VJP per sample: fewer samples there.
-    M = 128 if kind in ("gru", "lstm") else 20000
+    # Per-sample recurrent weight scores are [H, M, gates, inputs]: fewer samples there.
+    M = 400 if kind in ("gru", "lstm") else 20000
     obs = torch.randn(H, 1, OBS, generator=torch.Generator().manual_seed(3)).expand(H, M, OBS)
     with torch.no_grad():
         mean, log_std = policy.distribution(obs)

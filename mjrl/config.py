@@ -59,7 +59,8 @@ class TrainConfig:
                            "minus baseline")
     baseline_reg: float = _f(1e-5, "ridge regularization of the linear baseline")
     normalize_obs: bool = _f(True, "normalize observations with running statistics")
-    normalize_advantages: bool = _f(True, "standardize advantages in each batch")
+    normalize_advantages: bool = _f(True, "standardize advantages in each batch "
+                                   "(estimator advantage only)")
     max_grad_norm: float = _f(0.0, "clip the policy gradient norm to this; 0 = no clipping")
     baseline_hidden: list = _f([64, 64], "value baseline hidden layer sizes", item=int)
     baseline_lr: float = _f(1e-3, "value baseline learning rate (Adam)")

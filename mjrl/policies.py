@@ -170,6 +170,7 @@ class GaussianPolicy(nn.Module):
         return self.act(obs, generator, deterministic), memory
 
     # -- the analytic score --------------------------------------------------
+    @torch.no_grad()
     def score(self, obs: torch.Tensor, action: torch.Tensor) -> dict[str, torch.Tensor]:
         """g = d/dtheta log pi(a | tau_h) per sample.
 
@@ -401,7 +402,8 @@ class RecurrentGaussian(GaussianPolicy):
         return self._sample(mean, log_std, generator, deterministic), memory
 
     def act(self, obs, generator=None, deterministic=False):
-        raise TypeError("a recurrent policy acts through step(obs, h, memory)")
+        raise TypeError("a recurrent policy acts through step(obs, h, memory), which carries "
+                        "its memory; mjrl.rollout.sample does that")
 
     def _cell_forward(self, seq: torch.Tensor):
         """Run the cell step by step from zero memory, keeping what BPTT needs.

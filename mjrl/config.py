@@ -95,9 +95,6 @@ class TrainConfig:
         need(self.baseline_reg >= 0, "baseline_reg", "it must be 0 or more")
         need(not (self.policy == "open-loop" and self.state_dependent_std),
              "state_dependent_std", "an open-loop policy has no state; set it false")
-        need(not (self.estimator == "total" and self.discount_from == "step"
-                  and self.discount == 0.0), "discount",
-             "estimator total with discount_from step divides by gamma^h; use gamma > 0")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")

@@ -21,7 +21,7 @@ import torch
 
 from mjrl import checkpoint, registry
 from mjrl.config import TrainConfig, to_toml
-from mjrl.errors import CheckpointError, RunDirError, TrainingError
+from mjrl.errors import CheckpointError, ConfigError, RunDirError, TrainingError
 from mjrl.estimators import Baseline, explained_variance, make_baseline, normalize, psi
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianPolicy, make_policy
@@ -99,6 +99,12 @@ def build(config: TrainConfig) -> Learner:
     torch.manual_seed(int(seeds[0].generate_state(1)[0]))
     horizon = config.horizon or task.horizon
     discount = task.discount if config.discount < 0 else config.discount
+    if (config.estimator == "total" and config.discount_from == "step"
+            and discount ** (horizon - 1) < 1e-12):
+        raise ConfigError(
+            f"estimator total with discount_from step weights step h by gamma^-h, which "
+            f"reaches {discount:g}^-{horizon - 1} here; use --discount-from start, "
+            "a discount closer to 1 or a shorter horizon")
 
     def gen(s):
         return torch.Generator().manual_seed(int(s.generate_state(1)[0]))

@@ -42,6 +42,10 @@ def test_every_policy_trains_and_its_checkpoint_reloads(policy, tmp_path):
     b = evaluate(result.learner, 2, seed=7, threads=1)
     torch.testing.assert_close(a.act, b.act)
     torch.testing.assert_close(a.cost, b.cost)
+    # What the rollout did step by step (memory carried, step index passed) is what the
+    # sequence-level distribution that log_prob scores says, on the real simulator.
+    with torch.no_grad():
+        torch.testing.assert_close(a.act, loaded.policy(a.obs), atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.parametrize("overrides", [
@@ -89,6 +93,13 @@ def test_sgd_is_the_notes_update_rule(tmp_path):
     update(learner.policy, learner.optimizer, traj, w)
     for p, p0, g in zip(params, before, grads, strict=True):
         torch.testing.assert_close(p.detach(), p0 - 0.05 * g)
+
+
+def test_total_estimator_with_step_discount_refuses_overflowing_weights():
+    with pytest.raises(ConfigError, match="discount_from"):
+        from mjrl.train import build
+
+        build(tiny(estimator="total", discount_from="step", discount=0.5, horizon=200))
 
 
 def test_gae_lambda_needs_the_advantage_estimator():

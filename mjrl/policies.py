@@ -84,7 +84,7 @@ class GaussianPolicy(nn.Module):
     """What every Gaussian policy shares: log-std handling, sampling, log pi, score.
 
     Subclasses implement ``_features(obs)`` -> (trunk output z ``[..., width]``,
-    a cache for the score) and ``_trunk_score(cache, delta_z)`` -> per-parameter
+    a cache for the score) and ``_trunk_score(cache, z, delta_z)`` -> per-parameter
     scores of the trunk, given delta_z = d log pi / d z. The Gaussian head
     (mu = W z + b; log sigma a free vector or a second linear head on z) and
     its closed-form score live here.

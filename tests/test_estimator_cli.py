@@ -129,8 +129,15 @@ def test_cli_time_varying_policy_linear_baseline_gae(run_mjrl, tmp_path):
     assert (tmp_path / "run" / "checkpoint.pt").is_file()
 
 
-def test_cli_bad_estimator_choice_is_one_line(run_mjrl):
-    proc = run_mjrl("train", "--estimator", "reinforce")
-    assert proc.returncode == 2
-    assert len(proc.stderr.strip().splitlines()) == 1
-    assert "estimator" in proc.stderr and "cost-to-go" in proc.stderr
+def test_cli_bad_choices_are_one_line_exit_2(capsys):
+    from mjrl.cli import main
+
+    assert main(["train", "--estimator", "reinforce"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "estimator" in err and "cost-to-go" in err
+    assert main(["train", "--estimator", "total", "--gae-lambda", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "gae_lambda" in err
+    assert main(["train", "--policy", "transformer"]) == 2
+    assert "open-loop" in capsys.readouterr().err

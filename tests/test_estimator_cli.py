@@ -95,6 +95,15 @@ def test_sgd_is_the_notes_update_rule(tmp_path):
         torch.testing.assert_close(p.detach(), p0 - 0.05 * g)
 
 
+def test_training_and_the_tabular_checks_share_one_estimator():
+    import mjrl.train
+    from mjrl import estimators, reinforce
+
+    # Not a copy: the loop calls the very functions tests/test_tabular.py checks exactly.
+    assert mjrl.train.psi is estimators.psi
+    assert mjrl.train.update.__module__ == reinforce.__name__
+
+
 def test_total_estimator_with_step_discount_refuses_overflowing_weights():
     with pytest.raises(ConfigError, match="discount_from"):
         from mjrl.train import build

@@ -1,4 +1,4 @@
-"""The ``mjrl`` command: train, eval, tasks.
+"""The ``mjrl`` command: train, eval, record, replay, tasks.
 
 User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 """
@@ -52,6 +52,29 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=20, help="episodes K (default: 20)")
     e.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
+    r = sub.add_parser("record", help="record episodes of a policy into a rerun .rrd file",
+                       description="Record deterministic episodes of a trained run's policy "
+                       "(or of the initial policy, for a bare task name) into a rerun .rrd "
+                       "file, with the run's training curves when it has metrics.jsonl.")
+    r.add_argument("source", metavar="RUN_OR_TASK", help="run directory, checkpoint.pt or task")
+    r.add_argument("--episodes", type=int, default=3, help="episodes N (default: 3)")
+    r.add_argument("--out", help="output .rrd (default: <task>-iter<iteration>.rrd)")
+    r.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
+
+    p_replay = sub.add_parser("replay", help="open a .rrd recording, or render it headless",
+                              description="Open a recording in the rerun viewer (needs a "
+                              "display), or with --screenshot render one frame headless "
+                              "(needs a Vulkan adapter, e.g. Debian's mesa-vulkan-drivers).")
+    p_replay.add_argument("file", help="a .rrd file written by mjrl")
+    p_replay.add_argument("--screenshot", metavar="PNG", help="render headless into this PNG")
+    p_replay.add_argument("--step", type=int, help="control step to show (default: the last)")
+    p_replay.add_argument("--show", choices=("window", "3d", "training"), default="window",
+                          help="the episode's whole layout, its 3D view only, or the "
+                          "training curves (default: window)")
+    p_replay.add_argument("--iteration", type=int, help="recorded iteration (default: latest)")
+    p_replay.add_argument("--episode", type=int, default=0, help="episode (default: 0)")
+    p_replay.add_argument("--size", default="1280x720", help="image size WxH (default: 1280x720)")
+
     sub.add_parser("tasks", help="list the available tasks")
     return p
 
@@ -102,6 +125,60 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_record(args) -> int:
+    from pathlib import Path
+
+    from mjrl import registry
+    from mjrl.config import TrainConfig
+    from mjrl.train import build, evaluate, load_learner
+    from viz.curves import read_metrics
+    from viz.recorder import Recording
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    source = Path(args.source)
+    metrics = []
+    if source.exists():
+        learner = load_learner(source)
+        run_dir = source if source.is_dir() else source.parent
+        if (run_dir / "metrics.jsonl").is_file():
+            metrics = read_metrics(run_dir / "metrics.jsonl")
+    else:
+        registry.make(args.source)  # an unknown name: the registry's message lists the tasks
+        learner = build(TrainConfig(task=args.source))
+    out = Path(args.out or f"{learner.task.name}-iter{learner.iteration}.rrd")
+    recording = Recording(out, learner.task)
+    traj = evaluate(learner, args.episodes, seed=args.seed)
+    recording.add_trajectories(traj, learner.iteration)
+    recording.metrics = [m for m in metrics if m.get("iteration", 0) <= learner.iteration]
+    recording.write()
+    cost = traj.episode_cost
+    print(f"recorded {args.episodes} episodes of {learner.task.name} (iteration "
+          f"{learner.iteration}, episode cost {float(cost.mean()):.3f} +- "
+          f"{float(cost.std(unbiased=False)):.3f}) into {out} ({out.stat().st_size:,} bytes)")
+    return 0
+
+
+def cmd_replay(args) -> int:
+    from viz import screenshot as shot
+
+    if args.screenshot is None:
+        for flag in ("step", "iteration"):
+            if getattr(args, flag) is not None:
+                raise ConfigError(f"--{flag} only applies with --screenshot")
+        return shot.open_viewer(args.file)
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        if w < 64 or h < 64:
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"--size {args.size!r} is invalid: give WxH, e.g. 1280x720") from None
+    out = shot.screenshot(args.file, args.screenshot, step=args.step, show=args.show,
+                          iteration=args.iteration, episode=args.episode, size=(w, h))
+    print(f"screenshot: {out}")
+    return 0
+
+
 def cmd_tasks(args) -> int:
     from mjrl import registry
 
@@ -125,7 +202,8 @@ def cmd_tasks(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"train": cmd_train, "eval": cmd_eval, "tasks": cmd_tasks}
+    commands = {"train": cmd_train, "eval": cmd_eval, "record": cmd_record,
+                "replay": cmd_replay, "tasks": cmd_tasks}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
     try:

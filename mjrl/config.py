@@ -46,7 +46,8 @@ class TrainConfig:
     baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
     threads: int = _f(0, "simulator threads; 0 = the cores available")
     eval_episodes: int = _f(10, "episodes of the deterministic policy evaluated at the end")
-    record_episodes: int = _f(3, "final-policy episodes recorded into episodes.rrd")
+    record_episodes: int = _f(3, "evaluation episodes per recording into episodes.rrd; 0 = none")
+    record_every: int = _f(0, "record episodes every this many iterations; 0 = final policy only")
     checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
 
     def validate(self) -> TrainConfig:
@@ -69,6 +70,7 @@ class TrainConfig:
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")
         need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
+        need(self.record_every >= 0, "record_every", "it must be 0 (final policy only) or more")
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
         for f in fields(self):
             choices = f.metadata.get("choices")

@@ -31,3 +31,7 @@ class RunDirError(MjrlError):
 
 class TrainingError(MjrlError):
     """Training cannot go on (for example, repeated non-finite gradients)."""
+
+
+class RecordingError(MjrlError):
+    """A recording (.rrd) that is missing or unreadable, or a replay that cannot render."""

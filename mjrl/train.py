@@ -222,6 +222,11 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     sim = BatchSim(learner.task, config.batch_episodes, nthread=threads)
     result = TrainResult(run_dir, config, learner=learner)
     bar = _progress(config.iterations, progress)
+    from viz.recorder import RunRecorder
+
+    # Keeps episodes.rrd complete at all times; call recorder.close() on interruption.
+    recorder = RunRecorder(run_dir / "episodes.rrd", learner, every=config.record_every,
+                           episodes=config.record_episodes, threads=threads)
     env_steps, skipped = 0, 0
     t_start = time.perf_counter()
     try:
@@ -235,6 +240,7 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
                 result.metrics.append(m)
                 log.write(json.dumps(m) + "\n")
                 log.flush()
+                recorder.on_iteration(m)
                 bar.set_postfix_str(_postfix(result.metrics), refresh=False)
                 bar.update(1)
                 if skipped >= MAX_SKIPPED_UPDATES:
@@ -249,15 +255,12 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     finally:
         bar.close()
         sim.close()
+        recorder.flush()
     ev = evaluate(learner, config.eval_episodes, threads=threads)
     result.eval_cost_mean = float(ev.episode_cost.mean())
     result.eval_cost_std = float(ev.episode_cost.std(unbiased=False))
-    if config.record_episodes:
-        from viz.recorder import record_trajectories
-
-        rec = evaluate(learner, config.record_episodes, threads=threads)
-        record_trajectories(run_dir / "episodes.rrd", learner.task, rec,
-                            iteration=learner.iteration)
+    recorder.record_policy(learner)  # the final policy, always
+    recorder.close()
     return result
 
 

@@ -1,75 +1,168 @@
-"""Write evaluation episodes to a rerun ``.rrd`` file.
+"""Write episodes and training curves to a rerun ``.rrd`` file that is always complete.
 
-Per episode ``e``: ``episodes/<e>/world/<body>`` body poses, and
-``episodes/<e>/cost``, ``episodes/<e>/cumulative_cost`` and
-``episodes/<e>/action/<i>`` scalar series, on a ``step`` timeline and a
-``sim_time`` timeline. Everything per step is sent in columns
-(``rr.send_columns``), not one call per value.
+A finished ``.rrd`` cannot be appended to, and a file whose writer dies before
+closing has no footer (``rerun rrd verify`` rejects it). So `Recording` keeps
+what it has recorded in memory (float32 poses, a few hundred kB per 1000-step
+episode) and `Recording.write` rewrites the whole file: into a temporary file
+in the same directory, closed (footer written), then ``os.replace``-d onto
+the target. The path therefore only ever holds a complete, valid recording:
+the previous one or the new one, even if the process is killed mid-write.
+
+During training, `RunRecorder` rewrites ``episodes.rrd`` each time it records
+episodes (every ``--record-every`` iterations, and the final policy). Training
+curves collected since then reach the file at the next write, or at
+`RunRecorder.flush` / `RunRecorder.close`, which an interrupt handler may call
+at any time (it is idempotent and never leaves a broken file)::
+
+    recorder = RunRecorder(run_dir / "episodes.rrd", learner, every=10, episodes=3)
+    for ...:
+        recorder.on_iteration(metrics)      # stores the row; records if due
+    recorder.record_policy(learner)         # the final policy
+    recorder.close()                        # writes the curves; safe to call again
 """
 
 from __future__ import annotations
 
+import itertools
+import os
+import uuid
 from pathlib import Path
 
-import mujoco
-import numpy as np
 import rerun as rr
 
-from viz.scene import body_name, log_scene, xyzw
+from viz.blueprint import build_blueprint
+from viz.curves import curve_entities, log_curves
+from viz.episodes import Episode, actuator_names, episodes_from_trajectories, log_episode
+
+_counter = itertools.count()
 
 
-def body_poses(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World positions ``[T, nbody, 3]`` and wxyz quaternions ``[T, nbody, 4]``.
+class Recording:
+    """Episodes of one task plus training curves, saved as one rerun recording.
 
-    ``qpos`` is ``[T, nq]``.
+    Args:
+        path: the ``.rrd`` file to (re)write.
+        task: the `mjrl.Task` whose model is drawn.
+        name: recording name shown in the viewer (default: the task name).
     """
-    data = mujoco.MjData(model)
-    T = qpos.shape[0]
-    xpos = np.zeros((T, model.nbody, 3))
-    xquat = np.zeros((T, model.nbody, 4))
-    for t in range(T):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        xpos[t], xquat[t] = data.xpos, data.xquat
-    return xpos, xquat
+
+    def __init__(self, path: str | Path, task, name: str | None = None,
+                 application_id: str = "mjrl"):
+        self.path = Path(path)
+        self.task = task
+        self.name = name or task.name
+        self.application_id = application_id
+        self.recording_id = str(uuid.uuid4())  # kept across rewrites: the same recording
+        self.episodes: list[Episode] = []
+        self.metrics: list[dict] = []
+
+    def add_trajectories(self, traj, iteration: int) -> list[Episode]:
+        """Add every episode of a `Trajectories` batch, labelled with ``iteration``."""
+        eps = episodes_from_trajectories(self.task, traj, iteration)
+        self.episodes = [e for e in self.episodes if e.iteration != iteration] + eps
+        return eps
+
+    def recorded_iterations(self) -> list[int]:
+        return sorted({e.iteration for e in self.episodes})
+
+    def write(self) -> Path:
+        """Write everything recorded so far; the file is replaced atomically."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{next(_counter)}.tmp")
+        model = self.task.model
+        rec = rr.RecordingStream(self.application_id, recording_id=self.recording_id)
+        try:
+            curves = _curve_entities(self.metrics)
+            rec.save(str(tmp), default_blueprint=build_blueprint(model, self.episodes, curves))
+            rec.send_recording_name(self.name)
+            names = actuator_names(model)
+            for ep in self.episodes:
+                log_episode(rec, model, ep, names)
+            log_curves(rec, self.metrics)
+            rec.flush()
+        finally:
+            rec.disconnect()  # closes the file sink: writes the footer
+        if not rr.bindings.check_for_rrd_footer(str(tmp)):
+            tmp.unlink(missing_ok=True)
+            raise RuntimeError(f"rerun wrote an incomplete file {tmp}")
+        os.replace(tmp, self.path)
+        return self.path
+
+
+def _curve_entities(rows: list[dict]) -> dict[str, str]:
+    return {k: v[0] for k, v in curve_entities(rows).items()}
 
 
 def record_trajectories(path: str | Path, task, traj, iteration: int = 0,
-                        application_id: str = "mjrl") -> Path:
-    """Record every episode of ``traj`` (a `Trajectories`) into ``path``."""
-    path = Path(path)
-    rec = rr.RecordingStream(application_id)
-    rec.save(str(path))
-    model = task.model
-    H = traj.horizon
-    costs = (traj.cost * traj.mask).numpy()
-    acts = traj.act.numpy()
-    for e in range(traj.n):
-        root = f"episodes/{e}"
-        total = float(costs[:, e].sum())
-        rec.log(root, rr.TextDocument(
-            f"task {task.name}, iteration {iteration}, episode {e}, total cost {total:.3f}"),
-            static=True)
-        bodies = log_scene(model, f"{root}/world", rec)
-        xpos, xquat = body_poses(model, traj.qpos[:, e])
-        steps = np.arange(H + 1)
-        times = rr.TimeColumn("step", sequence=steps)
-        sim_time = rr.TimeColumn("sim_time", duration=traj.time[:, e])
-        for b in bodies:
-            rec.send_columns(
-                f"{root}/world/{body_name(model, b)}", indexes=[times, sim_time],
-                columns=rr.Transform3D.columns(translation=xpos[:, b],
-                                               quaternion=xyzw(xquat[:, b])),
-            )
-        step_idx = [rr.TimeColumn("step", sequence=steps[:H]),
-                    rr.TimeColumn("sim_time", duration=traj.time[:H, e])]
-        rec.send_columns(f"{root}/cost", indexes=step_idx,
-                         columns=rr.Scalars.columns(scalars=costs[:, e]))
-        rec.send_columns(f"{root}/cumulative_cost", indexes=step_idx,
-                         columns=rr.Scalars.columns(scalars=np.cumsum(costs[:, e])))
-        for i in range(acts.shape[-1]):
-            rec.send_columns(f"{root}/action/{i}", indexes=step_idx,
-                             columns=rr.Scalars.columns(scalars=acts[:, e, i]))
-    rec.flush()
-    rec.disconnect()
-    return path
+                        metrics: list[dict] | None = None) -> Path:
+    """Record every episode of ``traj`` (and optionally training ``metrics``) into ``path``."""
+    recording = Recording(path, task)
+    recording.add_trajectories(traj, iteration)
+    recording.metrics = list(metrics or [])
+    return recording.write()
+
+
+class RunRecorder:
+    """The training loop's recorder: episodes every ``every`` iterations, curves always.
+
+    Args:
+        path: the run's ``episodes.rrd``.
+        learner: the `mjrl.train.Learner` being trained (its task is drawn).
+        every: record evaluation episodes every this many iterations; 0 = only the final policy.
+        episodes: deterministic evaluation episodes per recording; 0 disables recording.
+        threads: simulator threads for the evaluation episodes.
+    """
+
+    def __init__(self, path: str | Path, learner, every: int = 0, episodes: int = 3,
+                 threads: int | None = None):
+        self.recording = Recording(path, learner.task)
+        self.learner = learner
+        self.every = int(every)
+        self.episodes = int(episodes)
+        self.threads = threads
+        self._dirty = False
+
+    @property
+    def enabled(self) -> bool:
+        return self.episodes > 0
+
+    @property
+    def path(self) -> Path:
+        return self.recording.path
+
+    def on_iteration(self, metrics: dict) -> None:
+        """Store one iteration's metrics row; record the policy if this iteration is due."""
+        if not self.enabled:
+            return
+        self.recording.metrics.append(dict(metrics))
+        self._dirty = True
+        it = int(metrics["iteration"])
+        if self.every and it % self.every == 0:
+            self.record_policy(self.learner, it)
+
+    def record_policy(self, learner=None, iteration: int | None = None) -> None:
+        """Record ``episodes`` deterministic episodes of the current policy and write the file.
+
+        Skipped when this iteration is already recorded (the same seed gives the same episodes).
+        """
+        if not self.enabled:
+            return
+        from mjrl.train import evaluate
+
+        learner = learner or self.learner
+        it = learner.iteration if iteration is None else int(iteration)
+        if it not in self.recording.recorded_iterations():
+            traj = evaluate(learner, self.episodes, threads=self.threads)
+            self.recording.add_trajectories(traj, it)
+            self._dirty = True
+        self.flush()
+
+    def flush(self) -> None:
+        """Write what is pending (curves, episodes); afterwards the file is complete and valid."""
+        if self.enabled and self._dirty:
+            self._dirty = False
+            self.recording.write()
+
+    def close(self) -> None:
+        """Same as `flush`; idempotent, safe from a signal handler or a ``finally``."""
+        self.flush()

@@ -1,11 +1,28 @@
 """MuJoCo geoms as static rerun archetypes.
 
-Each body becomes an entity ``world/<body>`` whose Transform3D is its world
-pose per step (MuJoCo ``xpos``, ``xquat``); each geom is a static child
-``world/<body>/<geom>`` with its pose in the body frame. Conventions:
-MuJoCo quaternions are (w, x, y, z), rerun's are (x, y, z, w); a MuJoCo
-capsule or cylinder is centred on its frame with half-length ``size[1]``,
-a rerun capsule starts at its origin and extends ``length`` along +z.
+Layout under a scene root ``<root>`` (e.g. ``episodes/iter60/ep0/world``):
+
+* ``<root>/<body>`` carries the body's world pose as a Transform3D. Bodies that
+  can move (a joint on their path to the world body) get one pose per step;
+  bodies welded to the world get one static pose. The world body itself is
+  ``<root>/world`` with the identity pose.
+* ``<root>/<body>/<geom>`` carries a static Transform3D (the geom's pose in its
+  body frame, ``geom_pos``/``geom_quat``) and a static shape archetype.
+
+Conventions bridged here:
+
+* MuJoCo quaternions are (w, x, y, z), rerun's are (x, y, z, w).
+* A MuJoCo capsule or cylinder is centred on its frame, axis +z, ``size =
+  (radius, half-length)``. A rerun ``Capsules3D`` starts at its origin and
+  runs ``length`` along +z, so it is shifted by ``-half-length``; a rerun
+  ``Cylinders3D`` is centred like MuJoCo's.
+* Box, ellipsoid and plane sizes are half-sizes in both. A plane of size 0
+  (infinite in MuJoCo) is drawn 10 m wide; planes get a line grid so motion
+  over them is visible.
+* Colors follow MuJoCo's rule: a geom's ``rgba`` wins when it differs from the
+  default (0.5, 0.5, 0.5, 1); otherwise its material's ``rgba`` is used.
+  Textures are not drawn.
+* Only the geoms MuJoCo shows by default are drawn: groups 0-2, alpha > 0.
 """
 
 from __future__ import annotations
@@ -14,58 +31,141 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)
+VISIBLE_GROUPS = 3  # mjv default: geom groups 0, 1, 2 are shown
+INFINITE_PLANE_HALF_SIZE = 10.0
+G = mujoco.mjtGeom
+
 
 def xyzw(wxyz: np.ndarray) -> np.ndarray:
-    """MuJoCo (w, x, y, z) quaternions to rerun's (x, y, z, w)."""
-    wxyz = np.asarray(wxyz)
-    return np.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
+    """MuJoCo (w, x, y, z) quaternions ``[..., 4]`` to rerun's (x, y, z, w)."""
+    return np.asarray(wxyz)[..., [1, 2, 3, 0]]
+
+
+def _name(model: mujoco.MjModel, kind, i: int, prefix: str) -> str:
+    name = mujoco.mj_id2name(model, kind, i)
+    return rr.escape_entity_path_part(name) if name else f"{prefix}{i}"
 
 
 def body_name(model: mujoco.MjModel, b: int) -> str:
-    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+    """Entity-path-safe name of body ``b`` (``body<b>`` when unnamed)."""
+    return _name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body")
 
 
 def geom_name(model: mujoco.MjModel, g: int) -> str:
-    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+    """Entity-path-safe name of geom ``g`` (``geom<g>`` when unnamed)."""
+    return _name(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom")
 
 
-def geom_archetype(model: mujoco.MjModel, g: int):
-    """The rerun archetype drawing geom ``g`` in its own frame, or None."""
-    t = model.geom_type[g]
-    size = model.geom_size[g]
-    color = [np.clip(model.geom_rgba[g], 0, 1)]
-    G = mujoco.mjtGeom
-    if t == G.mjGEOM_BOX:
-        return rr.Boxes3D(half_sizes=[size], colors=color, fill_mode="solid")
-    if t == G.mjGEOM_SPHERE:
-        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=color, fill_mode="solid")
-    if t == G.mjGEOM_ELLIPSOID:
-        return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode="solid")
-    if t == G.mjGEOM_CAPSULE:
-        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]],
-                             translations=[[0, 0, -size[1]]], colors=color)
-    if t == G.mjGEOM_CYLINDER:
-        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color,
-                              fill_mode="solid")
+def geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """RGBA in [0, 1] of geom ``g`` (float32 ``[4]``), by MuJoCo's precedence rule."""
+    rgba = np.asarray(model.geom_rgba[g], dtype=np.float32)
+    mat = int(model.geom_matid[g])
+    if mat >= 0 and np.allclose(rgba, DEFAULT_RGBA):
+        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float32)
+    return np.clip(rgba, 0.0, 1.0)
+
+
+def is_visible(model: mujoco.MjModel, g: int) -> bool:
+    return int(model.geom_group[g]) < VISIBLE_GROUPS and geom_color(model, g)[3] > 0
+
+
+def moving_bodies(model: mujoco.MjModel) -> list[int]:
+    """Bodies whose world pose can change: a joint (or mocap) on their chain to the world."""
+    moving = np.zeros(model.nbody, dtype=bool)
+    for b in range(1, model.nbody):  # parents come before children in MuJoCo
+        moving[b] = (model.body_jntnum[b] > 0 or model.body_mocapid[b] >= 0
+                     or moving[model.body_parentid[b]])
+    return [int(b) for b in np.flatnonzero(moving)]
+
+
+def _mesh(model: mujoco.MjModel, g: int, color: np.ndarray) -> rr.Mesh3D:
+    mid = int(model.geom_dataid[g])
+    va, vn = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+    fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+    verts = model.mesh_vert[va:va + vn]
+    faces = model.mesh_face[fa:fa + fn]  # indices local to this mesh
+    # Normals are per face corner (mesh_facenormal indexes mesh_normal), so the
+    # mesh is un-indexed: three vertices of its own per triangle.
+    normals = model.mesh_normal[model.mesh_normaladr[mid] + model.mesh_facenormal[fa:fa + fn]]
+    return rr.Mesh3D(
+        vertex_positions=verts[faces].reshape(-1, 3).astype(np.float32),
+        triangle_indices=np.arange(3 * fn, dtype=np.uint32).reshape(-1, 3),
+        vertex_normals=normals.reshape(-1, 3).astype(np.float32),
+        albedo_factor=color,
+    )
+
+
+def _grid(hx: float, hy: float, color: np.ndarray) -> rr.LineStrips3D:
+    """Grid lines on a plane of half-sizes (hx, hy), about 1 mm above it."""
+    spacing = max(0.25, float(np.ceil(max(hx, hy) / 40.0 * 4) / 4))
+    xs = np.arange(-np.floor(hx / spacing), np.floor(hx / spacing) + 1) * spacing
+    ys = np.arange(-np.floor(hy / spacing), np.floor(hy / spacing) + 1) * spacing
+    z = 1e-3
+    strips = [[[x, -hy, z], [x, hy, z]] for x in xs] + [[[-hx, y, z], [hx, y, z]] for y in ys]
+    line = np.clip(color[:3] * 0.6, 0, 1)
+    return rr.LineStrips3D(strips, colors=[[*line, 1.0]], radii=0.004 * spacing)
+
+
+def geom_archetypes(model: mujoco.MjModel, g: int) -> list:
+    """Rerun archetypes drawing geom ``g`` in its own frame ([] if not drawable)."""
+    t, s, c = model.geom_type[g], model.geom_size[g], geom_color(model, g)
+    colors = [c]
     if t == G.mjGEOM_PLANE:
-        hx = size[0] if size[0] > 0 else 10.0
-        hy = size[1] if size[1] > 0 else 10.0
-        return rr.Boxes3D(half_sizes=[[hx, hy, 1e-3]], colors=color, fill_mode="solid")
-    return None
+        hx = float(s[0]) or INFINITE_PLANE_HALF_SIZE
+        hy = float(s[1]) or INFINITE_PLANE_HALF_SIZE
+        return [rr.Boxes3D(half_sizes=[[hx, hy, 0.0]], colors=colors, fill_mode="solid"),
+                _grid(hx, hy, c)]
+    if t == G.mjGEOM_BOX:
+        return [rr.Boxes3D(half_sizes=[s], colors=colors, fill_mode="solid")]
+    if t == G.mjGEOM_SPHERE:
+        return [rr.Ellipsoids3D(half_sizes=[[s[0]] * 3], colors=colors, fill_mode="solid")]
+    if t == G.mjGEOM_ELLIPSOID:
+        return [rr.Ellipsoids3D(half_sizes=[s], colors=colors, fill_mode="solid")]
+    if t == G.mjGEOM_CAPSULE:
+        return [rr.Capsules3D(lengths=[2 * s[1]], radii=[s[0]], translations=[[0, 0, -s[1]]],
+                              colors=colors, fill_mode="solid")]
+    if t == G.mjGEOM_CYLINDER:
+        return [rr.Cylinders3D(lengths=[2 * s[1]], radii=[s[0]], colors=colors,
+                               fill_mode="solid")]
+    if t == G.mjGEOM_MESH:
+        return [_mesh(model, g, c)]
+    return []  # height fields, SDFs: not drawn
 
 
-def log_scene(model: mujoco.MjModel, root: str, recording: rr.RecordingStream) -> list[int]:
-    """Log every drawable geom once, as static data. Returns the body ids logged."""
-    bodies = set()
+def static_body_poses(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """World poses at ``qpos0``: positions ``[nbody, 3]``, wxyz quaternions ``[nbody, 4]``."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return data.xpos.copy(), data.xquat.copy()
+
+
+def log_scene(recording: rr.RecordingStream, model: mujoco.MjModel, root: str) -> list[int]:
+    """Log every drawable geom once, as static data, under ``root``.
+
+    Bodies that never move get their static world pose here too. Returns the
+    ids of the moving bodies that have something drawn: the caller logs their
+    poses per step at ``<root>/<body_name>``.
+    """
+    recording.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    moving = set(moving_bodies(model))
+    xpos, xquat = static_body_poses(model)
+    posed, drawn = set(), set()
     for g in range(model.ngeom):
-        arch = geom_archetype(model, g)
-        if arch is None or model.geom_rgba[g, 3] == 0:
+        archetypes = geom_archetypes(model, g) if is_visible(model, g) else []
+        if not archetypes:
             continue
         b = int(model.geom_bodyid[g])
-        bodies.add(b)
-        path = f"{root}/{body_name(model, b)}/{geom_name(model, g)}"
-        recording.log(path, rr.Transform3D(translation=model.geom_pos[g],
-                                           quaternion=rr.Quaternion(xyzw=xyzw(model.geom_quat[g]))),
-                      static=True)
-        recording.log(path, arch, static=True)
-    return sorted(bodies)
+        body = f"{root}/{body_name(model, b)}"
+        drawn.add(b)
+        if b not in moving and b not in posed:
+            recording.log(body, rr.Transform3D(
+                translation=xpos[b], quaternion=rr.Quaternion(xyzw=xyzw(xquat[b]))), static=True)
+            posed.add(b)
+        path = f"{body}/{geom_name(model, g)}"
+        recording.log(path, rr.Transform3D(
+            translation=model.geom_pos[g],
+            quaternion=rr.Quaternion(xyzw=xyzw(model.geom_quat[g]))), static=True)
+        for arch in archetypes:
+            recording.log(path, arch, static=True)
+    return sorted(moving & drawn)

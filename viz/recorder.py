@@ -72,20 +72,22 @@ class Recording:
         model = self.task.model
         rec = rr.RecordingStream(self.application_id, recording_id=self.recording_id)
         try:
-            curves = _curve_entities(self.metrics)
-            rec.save(str(tmp), default_blueprint=build_blueprint(model, self.episodes, curves))
-            rec.send_recording_name(self.name)
-            names = actuator_names(model)
-            for ep in self.episodes:
-                log_episode(rec, model, ep, names)
-            log_curves(rec, self.metrics)
-            rec.flush()
+            try:
+                curves = _curve_entities(self.metrics)
+                rec.save(str(tmp), default_blueprint=build_blueprint(model, self.episodes, curves))
+                rec.send_recording_name(self.name)
+                names = actuator_names(model)
+                for ep in self.episodes:
+                    log_episode(rec, model, ep, names)
+                log_curves(rec, self.metrics)
+                rec.flush()
+            finally:
+                rec.disconnect()  # closes the file sink: writes the footer
+            if not rr.bindings.check_for_rrd_footer(str(tmp)):
+                raise RuntimeError(f"rerun wrote an incomplete file {tmp}")
+            os.replace(tmp, self.path)
         finally:
-            rec.disconnect()  # closes the file sink: writes the footer
-        if not rr.bindings.check_for_rrd_footer(str(tmp)):
-            tmp.unlink(missing_ok=True)
-            raise RuntimeError(f"rerun wrote an incomplete file {tmp}")
-        os.replace(tmp, self.path)
+            tmp.unlink(missing_ok=True)  # only left over if something above failed
         return self.path
 
 

@@ -4,9 +4,9 @@ Every test reads the written ``.rrd`` back with ``rerun.chunk.RrdReader`` (via
 `viz.readback`) and checks it with ``rerun rrd verify``.
 """
 
+import inspect
 import json
 import os
-import sys
 from pathlib import Path
 
 import mujoco
@@ -50,6 +50,23 @@ ALL_GEOMS = """
   </worldbody>
 </mujoco>
 """
+
+
+@pytest.fixture
+def cli(tmp_path, monkeypatch, capsys):
+    """Run ``mjrl ARGS`` in-process in a temp dir (the same code as the command, without
+    a fresh interpreter importing torch each time): returns (status, stdout, stderr)."""
+    from mjrl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args):
+        capsys.readouterr()
+        status = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        return status, out, err
+
+    return run
 
 
 def rgba_u32(rgba) -> int:
@@ -210,7 +227,7 @@ def test_write_is_atomic_and_always_leaves_a_valid_file(tmp_path, monkeypatch):
     assert {"/episodes/iter1/ep0", "/episodes/iter2/ep0"} <= set(readback.entity_paths(path))
 
 
-def test_train_record_every_and_record_command(run_mjrl, tmp_path):
+def test_train_record_every_and_record_command(run_mjrl, cli, tmp_path):
     H = 15
     run_mjrl("train", "pendulum-swingup", "--iterations", "4", "--batch-episodes", "4",
              "--horizon", H, "--record-every", "2", "--record-episodes", "2", "--threads", "1",
@@ -236,34 +253,36 @@ def test_train_record_every_and_record_command(run_mjrl, tmp_path):
     views = readback.blueprint_views(path)
     assert ("TimeSeries", "/training/episode_cost") in {(v["class"], v["origin"]) for v in views}
 
-    out = run_mjrl("record", "run", "--episodes", "1", "--out", "again.rrd", check=True)
-    assert "iteration 4" in out.stdout
+    status, out, err = cli("record", "run", "--episodes", "1", "--out", "again.rrd")
+    assert status == 0 and "iteration 4" in out, err
     again = tmp_path / "again.rrd"
     assert readback.verify(again).returncode == 0
     entities = set(readback.entity_paths(again))
     assert "/episodes/iter4/ep0" in entities and "/training/grad_norm" in entities
 
-    run_mjrl("record", "pendulum-swingup", "--episodes", "1", "--out", "init.rrd", check=True)
+    assert cli("record", "pendulum-swingup", "--episodes", "1", "--out", "init.rrd")[0] == 0
     init = tmp_path / "init.rrd"
     assert "/episodes/iter0/ep0/world/pole" in readback.entity_paths(init)
     rows = readback.read_component(init, "/episodes/iter0/ep0/cost", "Scalars:scalars", "step")
     assert len(rows) == registry.make("pendulum-swingup").horizon
 
 
-def test_record_and_replay_mistakes_are_one_line_errors(run_mjrl, tmp_path):
+def test_record_and_replay_mistakes_are_one_line_errors(cli, tmp_path):
     (tmp_path / "junk.rrd").write_text("not a recording")
     cases = [("replay", "missing.rrd"), ("replay", "junk.rrd"),
              ("replay", "junk.rrd", "--screenshot", "x.png"),
              ("record", "no-such-task", "--out", "x.rrd"),
              ("record", "pendulum-swingup", "--episodes", "0")]
+    errors = {}
     for args in cases:
-        proc = run_mjrl(*args)
-        assert proc.returncode == 2, args
-        lines = proc.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("mjrl: error:"), (args, proc.stderr)
-        assert "Traceback" not in proc.stderr
-    assert "does not exist" in run_mjrl("replay", "missing.rrd").stderr
-    assert "not a readable rerun recording" in run_mjrl("replay", "junk.rrd").stderr
+        status, _, err = cli(*args)
+        assert status == 2, args
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("mjrl: error:"), (args, err)
+        errors[args] = err
+    assert "does not exist" in errors[cases[0]]
+    assert "not a readable rerun recording" in errors[cases[1]]
+    assert "unknown task 'no-such-task'" in errors[cases[3]]
 
 
 def _recording(tmp_path) -> Path:
@@ -275,21 +294,18 @@ def _recording(tmp_path) -> Path:
     return rec.write()
 
 
-def test_replay_without_a_vulkan_adapter_or_display_says_so(tmp_path):
-    import subprocess
-
+def test_replay_without_a_vulkan_adapter_or_display_says_so(cli, tmp_path, monkeypatch):
     path = _recording(tmp_path)
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = subprocess.run([sys.executable, "-m", "mjrl.cli", "replay", str(path)],
-                          capture_output=True, text=True, env=env, timeout=120)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "no display" in proc.stderr
-    env["VK_ICD_FILENAMES"] = env["VK_DRIVER_FILES"] = "/nonexistent.json"
-    proc = subprocess.run([sys.executable, "-m", "mjrl.cli", "replay", str(path), "--screenshot",
-                           str(tmp_path / "x.png")], capture_output=True, text=True, env=env,
-                          timeout=180)
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and "no Vulkan graphics adapter" in proc.stderr
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    status, _, err = cli("replay", path)
+    assert status == 2 and err.count("\n") == 1 and "no display" in err
+    # the viewer process inherits these: the Vulkan loader then finds no driver
+    monkeypatch.setenv("VK_ICD_FILENAMES", "/nonexistent.json")
+    monkeypatch.setenv("VK_DRIVER_FILES", "/nonexistent.json")
+    status, _, err = cli("replay", path, "--screenshot", "x.png")
+    assert status == 2, err
+    assert err.count("\n") == 1 and "no Vulkan graphics adapter" in err
     assert not (tmp_path / "x.png").exists()
 
 
@@ -300,7 +316,7 @@ def read_png(path: Path) -> np.ndarray:
         return np.asarray(im.convert("RGB"))
 
 
-def test_headless_screenshot_shows_the_model(run_mjrl, tmp_path):
+def test_headless_screenshot_shows_the_model(cli, tmp_path):
     """Renders where a Vulkan adapter exists; in CI (CI=true) the adapter is required."""
     if not vulkan_icds():
         msg = "no Vulkan driver manifest found (install mesa-vulkan-drivers)"
@@ -308,9 +324,9 @@ def test_headless_screenshot_shows_the_model(run_mjrl, tmp_path):
             pytest.fail(f"CI must render screenshots: {msg}")
         pytest.skip(msg)
     path = _recording(tmp_path)
-    proc = run_mjrl("replay", path, "--screenshot", "shot.png", "--step", "20", "--show", "3d",
-                    "--size", "480x360", timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    status, _, err = cli("replay", path, "--screenshot", "shot.png", "--step", "20",
+                         "--show", "3d", "--size", "480x360")
+    assert status == 0, err
     img = read_png(tmp_path / "shot.png").astype(int)
     assert img.shape[0] > 100 and img.shape[1] > 100
     assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # not blank
@@ -319,8 +335,35 @@ def test_headless_screenshot_shows_the_model(run_mjrl, tmp_path):
     pole_orange = (r > 120) & (r > b + 60) & (g > b + 20)  # pole rgba 0.8 0.6 0.2
     assert cart_blue.sum() > 30 and pole_orange.sum() > 30
 
-    proc = run_mjrl("replay", path, "--screenshot", "curves.png", "--show", "training",
-                    "--size", "480x360", timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    status, _, err = cli("replay", path, "--screenshot", "curves.png", "--show", "training",
+                         "--size", "480x360")
+    assert status == 0, err
     curves = read_png(tmp_path / "curves.png").astype(int)
     assert curves.std() > 5 and len(np.unique(curves.reshape(-1, 3), axis=0)) > 20
+
+
+def test_benchmark_score_is_recorded_where_the_task_offers_one(tmp_path):
+    base = registry.make("pendulum-swingup")
+
+    class Mirror(type(base)):
+        benchmark = "made-up-v0"
+        xml = str(Path(inspect.getfile(type(base))).parent / type(base).xml)
+
+        def score(self, episode_cost):
+            return 100.0 - episode_cost
+
+    learner = build(TrainConfig(task="pendulum-swingup", horizon=10))
+    traj = evaluate(learner, 2, threads=1)
+    for task, has_score in ((Mirror(), True), (base, False)):
+        rec = Recording(tmp_path / f"{has_score}.rrd", task)
+        rec.add_trajectories(traj, iteration=1)
+        rec.metrics = [{"iteration": 1, "cost_mean": 5.0, "score_mean": 95.0}]
+        path = rec.write()
+        label = readback.read_component(path, "/episodes/iter1/ep1", "score")
+        if has_score:
+            assert np.isclose(label[None][0], 100.0 - float(traj.episode_cost[1]), rtol=1e-6)
+        else:
+            assert label == {}
+        curve = readback.read_component(path, "/training/score/score_mean", "Scalars:scalars",
+                                        "iteration")
+        assert {k: float(v[0]) for k, v in curve.items()} == {1: 95.0}

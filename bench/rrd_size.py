@@ -3,8 +3,9 @@
     python bench/rrd_size.py [--episodes 10] [--horizon 1000] [--out /tmp/cheetah.rrd]
                              [--screenshot cheetah.png]
 
-Loads gymnasium's ``half_cheetah.xml`` as a temporary `mjrl.Task` (frame_skip 5,
-H = 1000, cost = -(forward velocity - 0.1 |a|^2) as in HalfCheetah-v5), rolls
+Uses the ``half-cheetah`` mirror task, or where the registry lacks it, gymnasium's
+``half_cheetah.xml`` as a temporary `mjrl.Task` (frame_skip 5, H = 1000, cost =
+-(forward velocity - 0.1 |a|^2) as in HalfCheetah-v5), rolls
 out an untrained stochastic Gaussian MLP policy for N episodes, records them
 with `viz.recorder.Recording` and prints the file size, bytes per step and
 write time. Target: 10 episodes of 1000 steps under 20 MB.
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mjrl.errors import MjrlError
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
@@ -80,7 +82,12 @@ def main() -> None:
     p.add_argument("--step", type=int, help="step for --screenshot")
     args = p.parse_args()
 
-    task = HalfCheetahTemp()
+    try:  # the mirror task, where the registry has it
+        from mjrl import registry
+
+        task = registry.make("half-cheetah")
+    except MjrlError:
+        task = HalfCheetahTemp()
     traj = rollout(task, args.episodes, args.horizon)
     rec = Recording(args.out, task)
     rec.add_trajectories(traj, iteration=0)
@@ -89,7 +96,7 @@ def main() -> None:
     seconds = time.perf_counter() - t0
     size = path.stat().st_size
     steps = args.episodes * args.horizon
-    print(f"half-cheetah: {args.episodes} episodes x {args.horizon} steps -> {path}")
+    print(f"{task.name}: {args.episodes} episodes x {args.horizon} steps -> {path}")
     print(f"  file size       {size:,} bytes ({size / 2**20:.2f} MiB; target < 20 MB)")
     print(f"  bytes per step  {size / steps:.1f}  (all entities: {len(task.model.body_pos) - 1} "
           "bodies, action, observation, cost, cumulative cost, 2 timelines)")

@@ -349,7 +349,7 @@ def test_benchmark_score_is_recorded_where_the_task_offers_one(tmp_path):
         benchmark = "made-up-v0"
         xml = str(Path(inspect.getfile(type(base))).parent / type(base).xml)
 
-        def score(self, episode_cost):
+        def benchmark_score(self, episode_cost, episode_length):
             return 100.0 - episode_cost
 
     learner = build(TrainConfig(task="pendulum-swingup", horizon=10))

@@ -8,7 +8,8 @@ entity                    what
 ========================  ===================================================
 ``.../ep<e>``             static label: a TextDocument and AnyValues
                           (``iteration``, ``episode``, ``total_cost``,
-                          ``length``, and ``score`` where the task has one)
+                          ``length``, and ``score``: the benchmark score,
+                          for tasks that mirror a benchmark)
 ``.../world/<body>``      Transform3D: the body's world pose (``xpos``,
                           ``xquat``) at steps 0..L, **L + 1 frames**: step h
                           is the state the action of step h was taken in,
@@ -82,21 +83,20 @@ def episode_path(iteration: int, index: int) -> str:
     return f"episodes/iter{iteration}/ep{index}"
 
 
-def episode_scores(task, total_costs: np.ndarray) -> np.ndarray | None:
-    """Benchmark scores ``[N]`` for tasks that mirror a benchmark, else None.
+def episode_scores(task, total_costs: np.ndarray, lengths: np.ndarray) -> np.ndarray | None:
+    """Benchmark scores ``[N]`` of tasks that mirror a benchmark, else None.
 
-    A task offers them with ``score(episode_cost [N]) -> [N]`` (for gymnasium
-    mirrors -cost, for dm_control ones H - cost). A task without such a
-    method, or whose ``score`` takes other arguments, gets no score.
+    Uses ``task.benchmark_score(episode_cost [N], episode_length [N])`` (see
+    `mjrl.task.Task`; gymnasium mirrors: -cost, dm_control mirrors: length - cost).
     """
-    fn = getattr(task, "score", None)
-    if not getattr(task, "benchmark", None) or not callable(fn):
+    fn = getattr(task, "benchmark_score", None)
+    if not callable(fn):
         return None
-    try:
-        scores = np.asarray(fn(np.asarray(total_costs, dtype=np.float64)), dtype=np.float64)
-    except TypeError:  # a score method with another signature: not ours to guess
+    scores = fn(np.asarray(total_costs, dtype=np.float64), np.asarray(lengths))
+    if scores is None:
         return None
-    return scores.reshape(-1) if scores.size == len(total_costs) else None
+    scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+    return scores if scores.size == len(total_costs) else None
 
 
 def episodes_from_trajectories(task, traj, iteration: int) -> list[Episode]:
@@ -106,7 +106,7 @@ def episodes_from_trajectories(task, traj, iteration: int) -> list[Episode]:
     act = traj.act.numpy()
     obs = traj.raw_obs.numpy()
     totals = cost.sum(0)
-    scores = episode_scores(task, totals)
+    scores = episode_scores(task, totals, mask.sum(0))
     out = []
     for e in range(traj.n):
         L = int(mask[:, e].sum())

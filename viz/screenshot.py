@@ -24,6 +24,7 @@ from mjrl.errors import RecordingError
 NO_ADAPTER = ("no Vulkan graphics adapter found for headless rendering: install a Vulkan "
               "driver (Debian/Ubuntu: apt-get install mesa-vulkan-drivers) or replay on a "
               "machine with a GPU")
+STARTUP_TOASTS_SECONDS = 8.0
 _ADAPTER_ERRORS = ("No graphics adapter", "Failed to get render context",
                    "Failed to create render state")
 
@@ -107,6 +108,7 @@ class HeadlessViewer:
         port = _free_port()
         # GL cannot render headless; Vulkan only, so a missing adapter fails fast and clearly.
         env = {"WGPU_BACKEND": "vulkan", **os.environ}
+        self.started = time.monotonic()
         self.proc = subprocess.Popen(
             [rerun_binary(), "--headless", "--port", str(port), "--window-size",
              f"{self.size[0]}x{self.size[1]}", "--hide-welcome-screen", "--memory-limit", "1GiB"],
@@ -253,5 +255,7 @@ def _capture(viewer: HeadlessViewer, path: Path, out: Path, step, show, iteratio
                              f"{tl.start}..{tl.end}")
     vc.set_time(timeline, sequence=int(at), play_state="paused")
     view_id = target.rsplit("/", 1)[-1] if show == "3d" else None
-    time.sleep(1.5)  # let the viewer settle on the new layout before capturing
+    # Let the viewer settle on the new layout, and outlive its start-up notifications
+    # (they would be painted over the picture).
+    time.sleep(max(1.5, viewer.started + STARTUP_TOASTS_SECONDS - time.monotonic()))
     vc.save_screenshot(str(out.resolve()), view_id=view_id)

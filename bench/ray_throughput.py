@@ -14,7 +14,7 @@ overhead per iteration, i.e. the driver's sample time minus the slowest
 worker's own time (load weights + sample): serialization, object-store puts and
 gets, scheduling and the final concatenation. Also: the bytes sent to each
 worker (weights + normalizer) and gathered back (trajectories) per iteration,
-and the per-worker sampling rate, which docs/performance.md projects to K
+and the per-worker sampling rate, which docs/distributed.md projects to K
 machines.
 
     python bench/ray_throughput.py                  # ~2-3 minutes on 2 cores

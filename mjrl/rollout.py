@@ -80,7 +80,10 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
     """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
 
     Args:
-        policy: a module with ``act(obs, generator, deterministic)``.
+        policy: a module with ``act(obs, generator, deterministic)``; a policy with
+            ``sequential = True`` (time-varying, open-loop, recurrent) is driven by
+            ``step(obs, h, memory, ...)`` instead, its memory starting from
+            ``initial_memory(N)`` at the episode start.
         sim: the batch simulator; it is reset from ``rng``.
         normalizer: maps raw observations to the policy's inputs (not updated here).
         rng: numpy generator for the initial states.
@@ -104,6 +107,8 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
     alive = np.ones(N, dtype=bool)
     terminated = np.zeros(N, dtype=bool)
 
+    sequential = getattr(policy, "sequential", False)
+    memory = policy.initial_memory(N) if sequential else None
     state = sim.reset(rng) if start is None else sim.set_state(start)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
@@ -111,7 +116,11 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
         raw_obs[h] = o
         obs[h] = normalizer(o)
         eps = None if noise is None else noise[h]
-        a = policy.act(obs[h], generator=generator, deterministic=deterministic, noise=eps)
+        if sequential:
+            a, memory = policy.step(obs[h], h, memory, generator=generator,
+                                    deterministic=deterministic, noise=eps)
+        else:
+            a = policy.act(obs[h], generator=generator, deterministic=deterministic, noise=eps)
         act[h] = a
         a_np = a.double().numpy()
         next_state = sim.step(a_np)

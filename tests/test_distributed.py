@@ -96,9 +96,10 @@ def test_a_share_draws_the_same_episodes_as_the_whole_batch():
     assert not np.array_equal(other.qpos, a.qpos)
 
 
-@pytest.mark.parametrize("options", [[], ["randomize.mass=0.3"]])
-def test_local_shares_concatenate_to_the_whole_batch(options):
-    learner = build(cfg(task_options=options))
+@pytest.mark.parametrize("options,policy", [([], "mlp"), (["randomize.mass=0.3"], "mlp"),
+                                            ([], "gru"), ([], "time-varying")])
+def test_local_shares_concatenate_to_the_whole_batch(options, policy):
+    learner = build(cfg(task_options=options, policy=policy))
     task, seeds = learner.task, EpisodeSeeds(0, 0, 0, N)
     whole = LocalSampler(task, N, threads=1)
     parts = [LocalSampler(task, s.n, threads=1) for s in seeds.split(2)]

@@ -27,7 +27,7 @@ def test_every_task_is_registered_with_gymnasium():
     assert gym.spec("mjrl/cartpole-swingup-v0").max_episode_steps == 250
 
 
-@pytest.mark.parametrize("name", ["cartpole-swingup", "hopper", "dmc-pendulum-swingup"])
+@pytest.mark.parametrize("name", registry.names())
 def test_gymnasium_make_passes_check_env(name):
     env = gym.make(f"mjrl/{name}-v0")
     check_env(env.unwrapped)
@@ -168,7 +168,7 @@ def test_adapter_mistakes_are_mjrl_errors():
         registry.make("gym:Nope-v0")
     with pytest.raises(UnknownTaskError, match="dmc:cartpole-balance"):
         registry.make("dmc:cartpole-nope")
-    with pytest.raises(UnknownTaskError, match="gym:<gymnasium id>"):
+    with pytest.raises(UnknownTaskError, match="foo:bar"):
         registry.make("foo:bar")
 
 

@@ -6,16 +6,35 @@ User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 from dataclasses import fields
 
 from mjrl.config import TrainConfig, coerce, load_toml
-from mjrl.errors import ConfigError, MjrlError
+from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, status 2, no usage dump
-        self.exit(2, f"mjrl: error: {message} (see `{self.prog} --help`)\n")
+        self.exit(2, f"mjrl: error: {message}{self._suggest(message)} "
+                  f"(see `{self.prog} --help`)\n")
+
+    def _suggest(self, message: str) -> str:
+        """Name the closest known option for an unrecognized ``--flag``."""
+        if not message.startswith("unrecognized arguments:"):
+            return ""
+        known = set(self._option_string_actions)
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    known.update(sub._option_string_actions)
+        hints = []
+        for word in message.split(":", 1)[1].split():
+            flag = word.split("=", 1)[0]
+            close = difflib.get_close_matches(flag, sorted(known), n=1) if flag[:2] == "--" else []
+            if close:
+                hints.append(f"{close[0]} instead of {flag}")
+        return f"; did you mean {', '.join(hints)}?" if hints else ""
 
 
 def _add_config_flags(p: argparse.ArgumentParser) -> None:
@@ -44,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="TOML file of training options ([train] table)")
     t.add_argument("--out", help="run directory (default: runs/<task>-<timestamp>)")
     t.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    t.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue the run in RUN_DIR from its checkpoint, with its saved config "
+                   "(--iterations may be raised)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_config_flags(t)
 
@@ -56,14 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _given_overrides(args: argparse.Namespace) -> dict:
+    """The config options given as flags, coerced to their types."""
+    return {f.name: coerce(f, getattr(args, f.name), origin="command line")
+            for f in fields(TrainConfig) if getattr(args, f.name, None) is not None}
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg = load_toml(args.config) if args.config else TrainConfig()
-    overrides = {}
-    by_name = {f.name: f for f in fields(TrainConfig)}
-    for name, f in by_name.items():
-        value = getattr(args, name, None)
-        if value is not None:
-            overrides[name] = coerce(f, value, origin="command line")
+    overrides = _given_overrides(args)
     if args.task_name:
         if args.task is not None and args.task != args.task_name:
             raise ConfigError(f"two tasks given: {args.task_name!r} and --task {args.task!r}")
@@ -71,13 +94,38 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return cfg.with_overrides(overrides, origin="command line").validate()
 
 
+def _resume(args):
+    from mjrl.train import resume
+
+    if args.overwrite:
+        raise ConfigError("--resume and --overwrite contradict each other: --resume continues "
+                          f"{args.resume}, --overwrite would erase it; pass only one")
+    if args.config:
+        raise ConfigError("--config cannot be used with --resume: a resumed run keeps its saved "
+                          f"config ({args.resume}/config.toml)")
+    if args.out and args.out != args.resume:
+        raise ConfigError(f"--out {args.out} differs from --resume {args.resume}: a resumed run "
+                          "writes into its own directory; drop --out")
+    overrides = _given_overrides(args)
+    if args.task_name:
+        overrides["task"] = args.task_name
+    return resume(args.resume, overrides, progress=not args.no_progress)
+
+
 def cmd_train(args) -> int:
     from mjrl import registry
     from mjrl.train import train
 
-    cfg = config_from_args(args)
-    registry.make(cfg.task)  # fail fast on an unknown task, before any directory is made
-    result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    if args.resume:
+        result = _resume(args)
+        cfg = result.config
+    else:
+        cfg = config_from_args(args)
+        registry.make(cfg.task)  # fail fast on an unknown task, before any directory is made
+        result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    if not result.metrics:
+        print(f"run directory: {result.run_dir} (no iterations)")
+        return 0
     first, last = result.metrics[0], result.metrics[-1]
     print(f"run directory: {result.run_dir}")
     print(f"mean episode cost: first iteration {first['cost_mean']:.3f}, "
@@ -133,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     except MjrlError as exc:
         print(f"mjrl: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except TrainingInterrupted as exc:
+        print(f"mjrl: {exc.message}", file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:
         print("mjrl: interrupted", file=sys.stderr)
         return 130

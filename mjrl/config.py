@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -48,12 +49,17 @@ class TrainConfig:
     eval_episodes: int = _f(10, "episodes of the deterministic policy evaluated at the end")
     record_episodes: int = _f(3, "final-policy episodes recorded into episodes.rrd")
     checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
+    max_skipped_updates: int = _f(5, "stop after this many consecutive updates skipped for a "
+                                  "non-finite loss or gradient")
 
     def validate(self) -> TrainConfig:
         def need(ok: bool, key: str, what: str):
             if not ok:
                 raise ConfigError(f"{key} = {getattr(self, key)!r} is invalid: {what}")
 
+        for f in fields(self):
+            if isinstance(getattr(self, f.name), float):
+                need(math.isfinite(getattr(self, f.name)), f.name, "it must be a finite number")
         need(self.iterations >= 1, "iterations", "it must be at least 1")
         need(self.batch_episodes >= 1, "batch_episodes", "it must be at least 1")
         need(self.horizon >= 0, "horizon", "it must be at least 1 (or 0 for the task's)")
@@ -70,6 +76,8 @@ class TrainConfig:
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")
         need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
+        need(self.max_skipped_updates >= 1, "max_skipped_updates", "it must be at least 1")
+        need(self.seed >= 0, "seed", "it must be 0 or more")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -108,16 +116,28 @@ def coerce(f: dataclasses.Field, value: Any, origin: str = "config") -> Any:
             item = f.metadata.get("item", int)
             if isinstance(value, str):
                 value = [v for v in value.replace(",", " ").split() if v]
-            return [item(v) for v in value]
-        if kind is int and isinstance(value, float) and not value.is_integer():
-            raise ValueError
-        if kind in (int, float) and isinstance(value, bool):
-            raise ValueError
-        return kind(value)
-    except (TypeError, ValueError):
+            if not isinstance(value, (list, tuple)):
+                raise TypeError
+            return [_scalar(item, v) for v in value]
+        return _scalar(kind, value)
+    except (TypeError, ValueError, OverflowError):
+        example = _toml_value(f.default_factory() if kind is list else f.default)
         raise ConfigError(
-            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}"
+            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}; "
+            f"give one like {f.name} = {example}"
         ) from None
+
+
+def _scalar(kind: type, value: Any) -> Any:
+    if kind in (int, float) and isinstance(value, bool):
+        raise ValueError
+    if kind is int and isinstance(value, float) and not value.is_integer():
+        raise ValueError
+    if kind in (int, float) and not isinstance(value, (int, float, str)):
+        raise TypeError
+    if kind is str and not isinstance(value, str):
+        raise TypeError
+    return kind(value)
 
 
 def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:

@@ -1,8 +1,18 @@
-"""Exceptions for mistakes a user can fix.
+"""Exceptions for mistakes a user can fix, and the interruption of a run.
 
-Every exception here carries a message that names the offending thing and how
-to fix it. The CLI prints that message on one line and exits with status 2.
+Every `MjrlError` carries a message that names the offending thing and how to
+fix it. The CLI prints that message on one line and exits with status 2.
+
+`TrainingInterrupted` is not a mistake: it reports that SIGINT or SIGTERM
+stopped a training run, where its checkpoint is and how to continue it. It
+subclasses `KeyboardInterrupt`, so code that already handles Ctrl-C keeps
+working; the CLI exits with 128 + the signal number (130 for SIGINT, 143 for
+SIGTERM), as a shell does for a process killed by that signal.
 """
+
+from __future__ import annotations
+
+import signal
 
 
 class MjrlError(Exception):
@@ -26,8 +36,44 @@ class CheckpointError(MjrlError):
 
 
 class RunDirError(MjrlError):
-    """A run directory that cannot be used (exists, not writable, ...)."""
+    """A run directory that cannot be used (exists, not writable, disk full, ...)."""
 
 
 class TrainingError(MjrlError):
     """Training cannot go on (for example, repeated non-finite gradients)."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """A signal stopped a training run.
+
+    Attributes:
+        signum: the signal (``signal.SIGINT`` or ``signal.SIGTERM``).
+        run_dir: the run directory.
+        iteration: the iteration the checkpoint holds (None: no checkpoint yet).
+        abandoned: True when a second signal abandoned the iteration in
+            progress; the checkpoint is then the last one written before it.
+    """
+
+    def __init__(self, signum: int, run_dir, iteration: int | None, abandoned: bool = False):
+        self.signum, self.run_dir = int(signum), run_dir
+        self.iteration, self.abandoned = iteration, abandoned
+        super().__init__(self.message)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    @property
+    def message(self) -> str:
+        name = signal.Signals(self.signum).name
+        ckpt = f"{self.run_dir}/checkpoint.pt"
+        if self.abandoned and self.iteration is None:
+            return (f"interrupted by {name} again: the iteration in progress was abandoned "
+                    "before any checkpoint was written; start the run again with "
+                    f"`mjrl train --out {self.run_dir} --overwrite`")
+        if self.abandoned:
+            what = (f"interrupted by {name} again: the iteration in progress was abandoned; "
+                    f"the checkpoint {ckpt} (iteration {self.iteration}) is intact")
+        else:
+            what = f"interrupted by {name}: checkpoint {ckpt} written at iteration {self.iteration}"
+        return f"{what}. Continue with: mjrl train --resume {self.run_dir}"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -78,6 +79,8 @@ class TrainConfig:
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
         need(self.max_skipped_updates >= 1, "max_skipped_updates", "it must be at least 1")
         need(self.seed >= 0, "seed", "it must be 0 or more")
+        need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
+             "give a task name as `mjrl tasks` lists it")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -171,8 +174,8 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # JSON's escapes are TOML's; TOML also forbids a raw DEL
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")

@@ -26,7 +26,7 @@ def discounted_cumsum(x: torch.Tensor, discount: float) -> torch.Tensor:
     """y_h = sum_{j >= h} discount^(j - h) x_j along axis 0 (time), vectorized."""
     arr = x.detach().double().numpy()[::-1]
     y = scipy.signal.lfilter([1.0], [1.0, -float(discount)], arr, axis=0)[::-1]
-    return torch.from_numpy(np.ascontiguousarray(y)).to(x.dtype)
+    return torch.from_numpy(np.array(y, order="C")).to(x.dtype)  # a copy: no negative strides
 
 
 def cost_to_go(cost: torch.Tensor, mask: torch.Tensor, discount: float,

@@ -197,6 +197,8 @@ def load_model(xml: str | Path, owner: type | None = None) -> mujoco.MjModel:
     except ValueError as exc:  # mujoco reports XML errors as ValueError
         msg = " ".join(str(exc).split())
         raise PluginError(f"invalid MJCF: {msg}") from None
+    except OSError as exc:  # e.g. a path too long for the file system
+        raise PluginError(f"cannot read MJCF file {text[:80]!r}: {exc.strerror}") from None
 
 
 def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:

@@ -438,3 +438,11 @@ def test_errors_are_mjrl_errors():
         assert issubclass(exc, cli.MjrlError)
     with pytest.raises(UnknownTaskError):
         registry.make("no-such-task")
+
+
+def test_smallest_valid_values_train(tmp_path):
+    """The edges of every range work: one step, one episode, no hidden layer."""
+    result = train(tiny(iterations=1, batch_episodes=1, horizon=1, hidden=[], baseline_hidden=[],
+                        baseline_epochs=0, discount=0.0, eval_episodes=1), tmp_path / "run",
+                   progress=False)
+    assert len(result.metrics) == 1 and math.isfinite(result.eval_cost_mean)

@@ -226,3 +226,43 @@ def test_task_with_broken_mjcf_is_a_plugin_error():
 
     with pytest.raises(PluginError, match="invalid MJCF"):
         _ = Broken().model
+
+
+class AnyOutputs(PendulumSwingup):
+    """A pendulum whose methods return whatever the test draws (for `Task.validate`)."""
+
+    name = "test-any-outputs"
+    xml = ShapeShifter.xml
+    outputs: dict = {}
+
+    def initial_state(self, rng, n):
+        return self.outputs["qpos"], self.outputs["qvel"]
+
+    def observe(self, state):
+        return self.outputs["obs"]
+
+    def cost(self, state, action):
+        return self.outputs["cost"]
+
+    def terminal(self, state):
+        return self.outputs["terminal"]
+
+
+junk = st.one_of(st.none(), st.text(max_size=3), st.just([["a"]]), st.just({"x": 1}))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.fixed_dictionaries({
+    "qpos": st.one_of(arrays(2), junk), "qvel": st.one_of(arrays(2), junk),
+    "obs": st.one_of(arrays(), junk), "cost": st.one_of(arrays(2), junk),
+    "terminal": st.one_of(st.none(), arrays(1), junk)}))
+def test_task_validation_accepts_or_raises_plugin_error(outputs):
+    task = AnyOutputs()
+    task.outputs = outputs
+    try:
+        task.validate()
+    except PluginError as exc:
+        assert "test-any-outputs" in str(exc)
+        return
+    # Validated: the outputs really met the contract for the n = 2 batch.
+    assert np.shape(outputs["qpos"]) == (2, 1) and np.shape(outputs["cost"]) == (2,)

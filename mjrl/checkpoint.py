@@ -42,11 +42,13 @@ def save(path: str | Path, payload: dict) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except OSError as exc:
+    except BaseException as exc:  # a full disk, or a second Ctrl-C mid-write
         try:
             tmp.unlink(missing_ok=True)
         except OSError:
             pass
+        if not isinstance(exc, OSError):
+            raise
         kept = "the previous checkpoint is intact" if path.exists() else "no checkpoint was kept"
         raise CheckpointError(
             f"could not write checkpoint {path}: {exc.strerror or exc}; {kept}. Free disk "

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -80,12 +82,17 @@ class TrainConfig:
     record_episodes: int = _f(3, "evaluation episodes per recording into episodes.rrd; 0 = none")
     record_every: int = _f(0, "record episodes every this many iterations; 0 = final policy only")
     checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
+    max_skipped_updates: int = _f(5, "stop after this many consecutive updates skipped for a "
+                                  "non-finite loss or gradient")
 
     def validate(self) -> TrainConfig:
         def need(ok: bool, key: str, what: str):
             if not ok:
                 raise ConfigError(f"{key} = {getattr(self, key)!r} is invalid: {what}")
 
+        for f in fields(self):
+            if isinstance(getattr(self, f.name), float):
+                need(math.isfinite(getattr(self, f.name)), f.name, "it must be a finite number")
         need(self.iterations >= 1, "iterations", "it must be at least 1")
         need(self.batch_episodes >= 1, "batch_episodes", "it must be at least 1")
         need(self.horizon >= 0, "horizon", "it must be at least 1 (or 0 for the task's)")
@@ -115,6 +122,10 @@ class TrainConfig:
         need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
         need(self.record_every >= 0, "record_every", "it must be 0 (final policy only) or more")
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
+        need(self.max_skipped_updates >= 1, "max_skipped_updates", "it must be at least 1")
+        need(self.seed >= 0, "seed", "it must be 0 or more")
+        need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
+             "give a task name as `mjrl tasks` lists it")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -153,16 +164,28 @@ def coerce(f: dataclasses.Field, value: Any, origin: str = "config") -> Any:
             item = f.metadata.get("item", int)
             if isinstance(value, str):
                 value = [v for v in value.replace(",", " ").split() if v]
-            return [item(v) for v in value]
-        if kind is int and isinstance(value, float) and not value.is_integer():
-            raise ValueError
-        if kind in (int, float) and isinstance(value, bool):
-            raise ValueError
-        return kind(value)
-    except (TypeError, ValueError):
+            if not isinstance(value, (list, tuple)):
+                raise TypeError
+            return [_scalar(item, v) for v in value]
+        return _scalar(kind, value)
+    except (TypeError, ValueError, OverflowError):
+        example = _toml_value(f.default_factory() if kind is list else f.default)
         raise ConfigError(
-            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}"
+            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}; "
+            f"give one like {f.name} = {example}"
         ) from None
+
+
+def _scalar(kind: type, value: Any) -> Any:
+    if kind in (int, float) and isinstance(value, bool):
+        raise ValueError
+    if kind is int and isinstance(value, float) and not value.is_integer():
+        raise ValueError
+    if kind in (int, float) and not isinstance(value, (int, float, str)):
+        raise TypeError
+    if kind is str and not isinstance(value, str):
+        raise TypeError
+    return kind(value)
 
 
 def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
@@ -196,8 +219,8 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # JSON's escapes are TOML's; TOML also forbids a raw DEL
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")

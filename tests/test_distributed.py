@@ -18,7 +18,7 @@ from mjrl.distributed import RaySampler, concat
 from mjrl.errors import ConfigError
 from mjrl.samplers import LocalSampler
 from mjrl.seeding import EpisodeSeeds
-from mjrl.train import build, iteration_step, train
+from mjrl.train import build, iteration_step, resume, train
 
 N, H, ITERS = 8, 15, 3
 
@@ -150,6 +150,16 @@ def test_train_with_the_ray_backend_matches_local(ray_session, tmp_path):
     assert all(m["workers"] == 2 for m in distributed.metrics)
     assert_same_parameters(local.learner, distributed.learner)
     assert distributed.eval_cost_mean == local.eval_cost_mean
+
+
+def test_a_local_run_resumed_on_ray_matches_an_uninterrupted_one(ray_session, tmp_path):
+    whole = train(cfg(iterations=4), tmp_path / "whole", progress=False)
+    train(cfg(iterations=2), tmp_path / "split", progress=False)
+    resumed = resume(tmp_path / "split", {"iterations": 4, "backend": "ray", "workers": 1},
+                     progress=False)
+    assert [m["cost_mean"] for m in resumed.metrics] == [m["cost_mean"] for m in whole.metrics]
+    assert resumed.metrics[-1]["workers"] == 1
+    assert_same_parameters(whole.learner, resumed.learner)
 
 
 def ray_sampler(workers):

@@ -141,7 +141,7 @@ class GaussianPolicy(nn.Module):
     def mean_log_std(self, obs: torch.Tensor) -> float:
         """Average log sigma (over ``obs`` when it depends on the state)."""
         if not self.state_dependent_std:
-            return float(self.log_std.mean())
+            return self.log_std.detach().mean().item()
         return float(self.distribution(obs)[1].mean())
 
     # -- acting --------------------------------------------------------------

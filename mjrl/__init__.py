@@ -15,5 +15,6 @@ __version__ = "0.1.0"
 
 # Every task is also a gymnasium environment, "mjrl/<task>-v0" (built when made).
 from mjrl import envs as _envs  # noqa: E402
+from mjrl import registry as _registry  # noqa: E402
 
-_envs.register_gym_envs()
+_registry.on_discovered(_envs.register_gym_envs)  # now, or once `import tasks` has finished

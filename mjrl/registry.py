@@ -50,6 +50,7 @@ _broken: dict[str, str] = {}  # plugin (or plugin:task) -> error message
 _contested: dict[str, list[str]] = {}  # task name -> every source providing it
 _files: dict[Path, list[str]] = {}  # task file -> the task names it registered
 _prefixes: dict[str, Callable[[str], Task]] = {}
+_callbacks: list[Callable[[], object]] = []  # run once discovery completes
 _discovered = False
 
 
@@ -82,13 +83,34 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(f"{type(exc).__name__}: {exc}".split())
 
 
+def on_discovered(fn: Callable[[], object]) -> None:
+    """Call ``fn()`` once the plugins are discovered: now if they can be, else later.
+
+    Discovery waits while an entry point's module is itself being imported
+    (``import tasks`` or ``import my_plugin`` before ``import mjrl``), so a
+    plugin is never recorded as broken just because of the import order.
+    """
+    _discover()
+    if _discovered:
+        fn()
+    else:
+        _callbacks.append(fn)
+
+
+def _initializing(ep) -> bool:
+    spec = getattr(sys.modules.get(ep.module), "__spec__", None)
+    return bool(getattr(spec, "_initializing", False))
+
+
 def _discover() -> None:
     global _discovered
     if _discovered:
         return
-    _discovered = True
     # The built-in suite first, so no plugin can shadow a built-in name.
     eps = sorted(entry_points(group=GROUP), key=lambda ep: (ep.name != "builtin", ep.name))
+    if any(_initializing(ep) for ep in eps):
+        return  # retried on the next use
+    _discovered = True
     for ep in eps:
         source = BUILTIN if ep.name == "builtin" else f"plugin {ep.name} ({ep.value})"
         try:
@@ -99,6 +121,8 @@ def _discover() -> None:
             continue
         for cls in classes:
             _register_plugin_class(cls, source, ep.name)
+    while _callbacks:
+        _callbacks.pop(0)()
 
 
 def _register_plugin_class(cls, source: str, plugin: str) -> None:

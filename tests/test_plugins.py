@@ -256,3 +256,22 @@ def test_example_plugin_task_is_short():
     assert len(code) < 40
     assert '"mjrl.tasks"' in (EXAMPLE / "pyproject.toml").read_text()
 
+
+
+def test_importing_a_plugin_or_tasks_before_mjrl_breaks_nothing(tmp_path):
+    # `import tasks` (or a plugin) first imports mjrl half-way through its own import;
+    # discovery must wait for it instead of recording the plugin as broken.
+    site = plugin_site(tmp_path)
+    code = ("import tasks, mjrl_test_plugin_good, gymnasium\n"
+            "from mjrl import registry\n"
+            "names = registry.names()\n"
+            "assert 'good-task' in names and 'cartpole-swingup' in names, names\n"
+            "assert 'good' not in registry.broken_plugins() and 'builtin' not in "
+            "registry.broken_plugins(), registry.broken_plugins()\n"
+            "assert 'mjrl/cartpole-swingup-v0' in gymnasium.registry\n"
+            "print('ok')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, env=env, timeout=600)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr

@@ -20,7 +20,8 @@ Stable API (kept backwards-compatible): the class attributes ``name``, ``xml``,
 ``horizon``, ``frame_skip``, ``discount``, ``benchmark``, ``description``,
 ``goal_joints``; the methods ``initial_state``, ``observe``, ``cost``,
 ``transition_cost``, ``terminal``; the derived ``model``, ``dt``, ``act_dim``,
-``obs_dim``, ``action_bounds``, ``initial_batch``, ``info`` and ``validate``;
+``obs_dim``, ``action_bounds``, ``initial_batch``, ``info``, ``validate``,
+``make_sim`` and ``benchmark_score``;
 and the optional hooks ``applied_control`` and ``applied_force`` that
 `BatchSim` calls every control step (the task options in
 :mod:`mjrl.task_options` use them for actuator failure and process noise).
@@ -215,6 +216,7 @@ class Task:
         ``length - cost``), so reports can show the published score.
         """
         return None
+
     def goal_dofs(self) -> np.ndarray:
         """Indices into qvel of the ``goal_joints``' degrees of freedom."""
         m = self.model

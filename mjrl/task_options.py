@@ -171,6 +171,9 @@ def with_options(task: Task, options: TaskOptions | list[str] | dict | None = No
     opts = TaskOptions.parse(options)
     if not opts.active:
         return task
+    if type(task).make_sim is not Task.make_sim:
+        raise ConfigError(f"task options need a task simulated by mjrl's BatchSim; "
+                          f"{task.name!r} brings its own simulator, so drop the task options")
     return OptionsTask(task, opts)
 
 
@@ -280,6 +283,9 @@ class OptionsTask(Task):
         xi = self.rng.standard_normal((n, substeps, self.model.nv)) * self.noisy_dofs
         force = s / np.sqrt(self.model.opt.timestep) * xi
         return force if base is None else base + force
+
+    def benchmark_score(self, episode_cost, episode_length):
+        return self.base.benchmark_score(episode_cost, episode_length)
 
     def info(self) -> dict:
         return {**self.base.info(), "obs_dim": self.obs_dim,

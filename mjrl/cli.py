@@ -1,4 +1,4 @@
-"""The ``mjrl`` command: train, eval, tasks.
+"""The ``mjrl`` command: train, eval, tasks, bench.
 
 User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 """
@@ -53,6 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
     sub.add_parser("tasks", help="list the available tasks")
+
+    b = sub.add_parser("bench", help="run a benchmark from bench/ (throughput)",
+                       description="Run a benchmark script from the checkout's bench/ folder; "
+                       "its own options follow the name (e.g. `mjrl bench throughput --help`).")
+    b.add_argument("name", choices=["throughput"], help="which benchmark")
+    b.add_argument("bench_args", nargs=argparse.REMAINDER, help="options for the benchmark")
     return p
 
 
@@ -122,10 +128,29 @@ def cmd_tasks(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "bench" / f"{args.name}.py"
+    if not script.exists():
+        raise MjrlError(f"benchmark script {script} not found; the benchmarks ship with a "
+                        "source checkout: install it with `pip install -e .` and run from there")
+    argv = sys.argv
+    sys.argv = [str(script), *args.bench_args]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    finally:
+        sys.argv = argv
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"train": cmd_train, "eval": cmd_eval, "tasks": cmd_tasks}
+    commands = {"train": cmd_train, "eval": cmd_eval, "tasks": cmd_tasks, "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
     try:

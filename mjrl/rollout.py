@@ -32,7 +32,8 @@ class Trajectories:
         terminated: episodes that reached a terminal state, ``[N]``.
         diverged: episodes whose physics diverged, ``[N]``.
         final_obs: normalized observation after the last step, ``[N, obs_dim]``.
-        qpos: generalized positions at steps 0..H, ``[H+1, N, nq]`` (float64).
+        qpos: generalized positions at steps 0..H, ``[H+1, N, nq]`` (float64),
+            or None when sampled with ``record_qpos=False``.
         time: simulation time at steps 0..H, ``[H+1, N]``.
     """
 
@@ -44,7 +45,7 @@ class Trajectories:
     terminated: torch.Tensor
     diverged: torch.Tensor
     final_obs: torch.Tensor
-    qpos: np.ndarray
+    qpos: np.ndarray | None
     time: np.ndarray
 
     @property
@@ -74,8 +75,12 @@ def _checked(name: str, value, shape: tuple, what: str) -> np.ndarray:
 
 def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Generator,
            generator: torch.Generator | None = None, deterministic: bool = False,
-           horizon: int | None = None) -> Trajectories:
+           horizon: int | None = None, record_qpos: bool = True) -> Trajectories:
     """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
+
+    Per control step: one batched policy forward for all N episodes, then one
+    native simulator call advancing all N by the frame skip. Torch runs on one
+    thread meanwhile, so it does not fight the simulator's threads.
 
     Args:
         policy: a module with ``act(obs, generator, deterministic)``.
@@ -83,34 +88,53 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
         normalizer: maps raw observations to the policy's inputs (not updated here).
         rng: numpy generator for the initial states.
         generator: torch generator for the action noise.
+        record_qpos: keep ``qpos`` ``[H+1, N, nq]`` (float64) for recording;
+            without it ``Trajectories.qpos`` is None.
     """
+    torch_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with torch.no_grad():
+            return _sample(policy, sim, normalizer, rng, generator, deterministic,
+                           horizon, record_qpos)
+    finally:
+        torch.set_num_threads(torch_threads)
+
+
+def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, record_qpos):
     task = sim.task
     H = horizon or task.horizon
     N = sim.n
     obs_dim, act_dim = task.obs_dim, task.act_dim
+    # numpy buffers, handed to torch without copies at the end
     raw_obs = np.zeros((H, N, obs_dim), dtype=np.float32)
-    obs = torch.zeros((H, N, obs_dim))
-    act = torch.zeros((H, N, act_dim))
-    cost = np.zeros((H, N))
+    obs = np.zeros((H, N, obs_dim), dtype=np.float32)
+    act = np.zeros((H, N, act_dim), dtype=np.float32)
+    cost = np.zeros((H, N), dtype=np.float32)
     mask = np.zeros((H, N), dtype=np.float32)
-    qpos = np.zeros((H + 1, N, task.model.nq))
+    qpos = np.zeros((H + 1, N, task.model.nq)) if record_qpos else None
     time = np.zeros((H + 1, N))
     alive = np.ones(N, dtype=bool)
     terminated = np.zeros(N, dtype=bool)
+    normalize = _normalizer_fn(normalizer)
 
     state = sim.reset(rng)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
-        qpos[h], time[h] = state.qpos, state.time
+        if record_qpos:
+            qpos[h] = state.qpos
+        time[h] = state.time
         raw_obs[h] = o
-        obs[h] = normalizer(o)
-        a = policy.act(obs[h], generator=generator, deterministic=deterministic)
-        act[h] = a
-        a_np = a.double().numpy()
+        obs[h] = normalize(o)
+        a = policy.act(torch.from_numpy(obs[h]), generator=generator,
+                       deterministic=deterministic)
+        a_np = a.numpy()
+        act[h] = a_np
+        a_np = a_np.astype(np.float64)
         next_state = sim.step(a_np)
         c = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,), "cost()")
         alive &= ~sim.diverged
-        if not np.isfinite(c[alive]).all():
+        if not np.isfinite(c).all() and not np.isfinite(c[alive]).all():
             raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
         mask[h] = alive
         cost[h] = np.where(alive, c, 0.0)
@@ -121,13 +145,32 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
             alive &= ~done
         state = next_state
         o = _observe(task, state, N, obs_dim)
-    qpos[H], time[H] = state.qpos, state.time
+    if record_qpos:
+        qpos[H] = state.qpos
+    time[H] = state.time
     return Trajectories(
-        obs=obs, raw_obs=torch.from_numpy(raw_obs), act=act,
-        cost=torch.from_numpy(cost).float(), mask=torch.from_numpy(mask),
+        obs=torch.from_numpy(obs), raw_obs=torch.from_numpy(raw_obs), act=torch.from_numpy(act),
+        cost=torch.from_numpy(cost), mask=torch.from_numpy(mask),
         terminated=torch.from_numpy(terminated), diverged=torch.from_numpy(sim.diverged.copy()),
-        final_obs=normalizer(o), qpos=qpos, time=time,
+        final_obs=torch.from_numpy(normalize(o)), qpos=qpos, time=time,
     )
+
+
+def _normalizer_fn(normalizer):
+    """``o -> normalizer(o)`` as float32 numpy, with the statistics read once.
+
+    The statistics are fixed while sampling, so an `ObsNormalizer` is applied
+    in numpy with the same float64 arithmetic (bit-identical to its forward);
+    any other callable is called as is.
+    """
+    if type(normalizer) is not ObsNormalizer:
+        return lambda o: np.asarray(normalizer(o), dtype=np.float32)
+    if not normalizer.enabled or float(normalizer.count) <= 0:
+        return lambda o: o.astype(np.float32)
+    mean = normalizer.mean.double().numpy().copy()
+    std = np.sqrt(normalizer.var.double().numpy() + normalizer.eps)
+    clip = normalizer.clip
+    return lambda o: np.clip((o - mean) / std, -clip, clip).astype(np.float32)
 
 
 def _observe(task, state, n: int, obs_dim: int) -> np.ndarray:

@@ -1,15 +1,35 @@
 """`BatchSim`: N episodes of one task advanced together.
 
-Each control step is one call into MuJoCo's native batched rollout
-(``mujoco.rollout``), which advances all N episodes by ``frame_skip`` physics
-steps in a persistent thread pool with the GIL released. The action is held
-for the whole control step. Actions outside the actuator ``ctrlrange`` are
-clipped by MuJoCo itself (``ctrllimited``), so the policy's sampled action is
-what gets scored.
+Each control step is one native call that advances all N episodes by
+``frame_skip`` physics steps on a persistent thread pool with the GIL
+released. The action is held for the whole control step. Actions outside the
+actuator ``ctrlrange`` are clipped by MuJoCo itself (``ctrllimited``), so the
+policy's sampled action is what gets scored.
 
-An episode whose state turns non-finite, or whose time stops advancing
-(MuJoCo resets a diverged ``MjData``), is flagged ``diverged``; its state is
+Two engines do the stepping:
+
+* ``"rollout"`` (default): ``mujoco.rollout.Rollout``. Stateless between
+  calls, so the constraint solver's warm start (``qacc_warmstart``) is not
+  carried from one control step to the next: each control step starts the
+  solver cold. Results agree with a single ``MjData`` stepped by ``mj_step``
+  to ~1e-13 over ten control steps, but contact-rich tasks drift apart
+  chaotically over hundreds of steps (docs/performance.md). Work is handed
+  out in chunks of ``chunk_size`` episodes, which balances load when the
+  cores are shared.
+* ``"batch"``: ``mujoco.batch.Batch``. Each episode is its full integration
+  state (warm start and warning counters included), so every step is
+  bit-identical to ``mj_step`` on one ``MjData`` at any thread count, and
+  MuJoCo's warnings are read per episode.
+
+Divergence: an episode whose state turns non-finite, whose action is
+non-finite, that raised a MuJoCo warning (bad qacc/qpos/qvel/ctrl; read per
+episode by the batch engine) or whose time did not advance by the control step
+(MuJoCo resets a diverged ``MjData`` to time 0, and the rollout engine stops
+stepping an episode that warned) is flagged in ``diverged``. Its state is
 frozen at the last good value so it never poisons the rest of the batch.
+
+Per-episode models (domain randomization): ``BatchSim(task, n, models=[...])``
+with N models compiled from the same MJCF (same sizes, different parameters).
 """
 
 from __future__ import annotations
@@ -20,9 +40,19 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from mjrl.errors import ConfigError
 from mjrl.task import State, Task, sensor_slices
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+ENGINES = ("rollout", "batch")
+# MuJoCo warnings that mean the physics of an episode diverged.
+DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
+MAX_VALUE = 1e10  # mjMAXVAL: MuJoCo treats larger qpos/qvel as diverged
 
 
 def available_cores() -> int:
@@ -53,6 +83,16 @@ def state_layout(model: mujoco.MjModel, spec: int = STATE_SPEC) -> dict[str, sli
     return layout
 
 
+def default_chunk_size(n: int, nthread: int) -> int:
+    """Episodes per thread-pool work item: about eight work items per thread.
+
+    Handing out a chunk costs about a microsecond, far less than stepping even
+    one episode by a control step, while small chunks keep every thread busy
+    when another is descheduled on shared cores (docs/performance.md).
+    """
+    return max(1, -(-int(n) // (8 * max(1, int(nthread)))))
+
+
 class BatchSim:
     """N copies of one task's model, stepped together.
 
@@ -60,38 +100,88 @@ class BatchSim:
         task: the task whose model is simulated.
         n: number of episodes N.
         nthread: simulator threads; default: the cores available.
-        chunk_size: episodes per thread-pool work item; default: N / nthread.
+        chunk_size: episodes per thread-pool work item (rollout engine);
+            default: `default_chunk_size`.
+        models: N models for per-episode parameters (domain randomization),
+            compiled from the task's MJCF so the sizes match; default: the
+            task's model for every episode.
+        engine: ``"rollout"`` or ``"batch"`` (see the module docstring).
     """
 
+    _pool = _batch = None
+
     def __init__(self, task: Task, n: int, nthread: int | None = None,
-                 chunk_size: int | None = None):
+                 chunk_size: int | None = None, models: list[mujoco.MjModel] | None = None,
+                 engine: str = "rollout"):
+        if engine not in ENGINES:
+            raise ConfigError(f"unknown sim engine {engine!r}; choose one of {', '.join(ENGINES)}")
         self.task = task
         self.model = task.model
         self.n = int(n)
-        self.nthread = available_cores() if nthread is None else int(nthread)
-        self.chunk_size = chunk_size or max(1, self.n // max(1, self.nthread))
+        if self.n < 1:
+            raise ConfigError(f"BatchSim needs at least one episode, got n={n}")
+        self.nthread = max(1, available_cores() if nthread is None else int(nthread))
+        self.chunk_size = int(chunk_size or default_chunk_size(self.n, self.nthread))
+        self.engine = engine
         m = self.model
+        self._models = self._check_models(models)
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         self.layout = state_layout(m)
         self.sensor_slices = sensor_slices(m)
-        self._models = [m] * self.n
-        self._datas = [mujoco.MjData(m) for _ in range(max(1, self.nthread))]
-        self._pool = rollout.Rollout(nthread=self.nthread)
         fs = task.frame_skip
         self._x = np.zeros((self.n, self.nstate))
-        self._control = np.zeros((self.n, fs, m.nu))
-        self._state_out = np.zeros((self.n, fs, self.nstate))
-        self._sensor_out = np.zeros((self.n, fs, m.nsensordata))
         self._sensordata = np.zeros((self.n, m.nsensordata))
         self.diverged = np.zeros(self.n, dtype=bool)
         self.step_index = 0
         self._dt = float(m.opt.timestep)
         self._step_time = fs * self._dt
+        self._time = self._x[:, self.layout["time"]][:, 0]  # view
+        self._time_index = self.layout["time"].start
+        self._min_advance = self._step_time - 0.5 * self._dt
+        if engine == "rollout":
+            # One thread, or one episode: step on the calling thread (no hand-off).
+            pool_threads = self.nthread if self.nthread > 1 and self.n > 1 else 0
+            self._datas = [mujoco.MjData(m) for _ in range(max(1, pool_threads))]
+            self._pool = rollout.Rollout(nthread=pool_threads)
+            self._control = np.zeros((self.n, fs, m.nu))
+            self._state_out = np.zeros((self.n, fs, self.nstate))
+            self._sensor_out = np.zeros((self.n, fs, m.nsensordata))
+        else:
+            try:
+                from mujoco import batch
+            except ImportError:
+                raise ConfigError(f"sim engine 'batch' needs mujoco >= 3.17 (mujoco.batch); "
+                                  f"mujoco {mujoco.__version__} is installed: upgrade it or "
+                                  "use engine='rollout'") from None
+            self._batch = batch.Batch(m, self.n, nthread=self.nthread)
+            if models is not None:
+                self._batch.set_models(self._models)
+            self._views = {k: self._batch.bind(k) for k in ("time", "qpos", "qvel", "act", "ctrl")}
+            if m.nsensordata:
+                self._views["sensordata"] = self._batch.bind("sensordata")
+            self._warn_idx = np.array([int(w) for w in DIVERGENCE_WARNINGS])
+            self._new_x = np.zeros_like(self._x)
+
+    def _check_models(self, models) -> list[mujoco.MjModel]:
+        m = self.model
+        if models is None:
+            return [m] * self.n
+        models = list(models)
+        if len(models) != self.n:
+            raise ConfigError(f"BatchSim got {len(models)} models for n={self.n} episodes; "
+                              "pass one model per episode")
+        for i, mi in enumerate(models):
+            if not isinstance(mi, mujoco.MjModel) or (mi.nq, mi.nv, mi.nu, mi.na, mi.nsensordata) \
+                    != (m.nq, m.nv, m.nu, m.na, m.nsensordata):
+                raise ConfigError(f"model {i} does not match the task's model sizes; compile "
+                                  "each per-episode model from the task's MJCF")
+        return models
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+        self._batch = None
 
     def __del__(self):
         self.close()
@@ -100,53 +190,100 @@ class BatchSim:
         """Start every episode from ``state`` (e.g. from ``task.initial_batch``)."""
         m, lay = self.model, self.layout
         x = np.zeros((self.n, self.nstate))
-        x[:, lay["time"]] = state.time[:, None]
+        x[:, lay["time"]] = np.asarray(state.time).reshape(self.n, 1)
         x[:, lay["qpos"]] = state.qpos
         x[:, lay["qvel"]] = state.qvel
         if m.na:
             x[:, lay["act"]] = state.act
-        self._x = x
-        self._sensordata = np.array(state.sensordata, dtype=np.float64)
-        self.diverged[:] = False
+        self._x[:] = x
+        self._sensordata[:] = np.asarray(state.sensordata, dtype=np.float64)
+        # MuJoCo would reset a non-finite or huge initial state and step on.
+        self.diverged[:] = ~(np.isfinite(x).all(1) & (np.abs(x) < MAX_VALUE).all(1))
         self.step_index = state.step
+        if self._batch is not None:
+            self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)  # zero warm start, warnings
+            self._load_batch(~self.diverged)
         return self.state()
+
+    def _load_batch(self, ok: np.ndarray) -> None:
+        v, x, lay = self._views, self._x, self.layout
+        v["time"][ok] = self._time[ok]
+        v["qpos"][ok] = x[ok, lay["qpos"]]
+        v["qvel"][ok] = x[ok, lay["qvel"]]
+        if self.model.na:
+            v["act"][ok] = x[ok, lay["act"]]
 
     def reset(self, rng: np.random.Generator) -> State:
         """Sample N initial states from the task and start from them."""
         return self.set_state(self.task.initial_batch(rng, self.n))
 
     def state(self) -> State:
-        """The current batch state (views copied, safe to keep)."""
+        """The current batch state (copies, safe to keep)."""
         lay, x = self.layout, self._x
         return State(
             qpos=x[:, lay["qpos"]].copy(),
             qvel=x[:, lay["qvel"]].copy(),
             act=x[:, lay["act"]].copy() if "act" in lay else np.zeros((self.n, 0)),
             sensordata=self._sensordata.copy(),
-            time=x[:, lay["time"]].reshape(-1).copy(),
+            time=self._time.copy(),
             step=self.step_index,
             sensor_slices=self.sensor_slices,
         )
 
     def step(self, action: np.ndarray) -> State:
         """Hold ``action`` ([N, nu]) for one control step; return the new state."""
-        self._control[:] = np.asarray(action, dtype=np.float64)[:, None, :]
+        action = np.asarray(action, dtype=np.float64)
+        bad = None
+        if not np.isfinite(action).all():
+            bad = ~np.isfinite(action).all(axis=1)
+            action = np.where(bad[:, None], 0.0, action)
+        if self._pool is not None:
+            new_x, new_sensor, warned = self._advance_rollout(action)
+        else:
+            new_x, new_sensor, warned = self._advance_batch(action)
+        # MuJoCo resets a diverged MjData (time back to 0) and steps on, and the
+        # rollout engine stops stepping an episode that warned: either way the
+        # control step advanced time by less than frame_skip substeps.
+        slow = new_x[:, self._time_index] < self._time + self._min_advance
+        if warned is not None:
+            slow |= warned
+        if bad is not None or slow.any() or not np.isfinite(new_x).all():
+            bad = slow | ~np.isfinite(new_x).all(axis=1) | (False if bad is None else bad)
+            self.diverged |= bad
+        if self.diverged.any():
+            ok = ~self.diverged
+            self._x[ok] = new_x[ok]
+            self._sensordata[ok] = new_sensor[ok]
+        else:
+            self._x[:] = new_x
+            self._sensordata[:] = new_sensor
+        self.step_index += 1
+        return self.state()
+
+    def _advance_rollout(self, action: np.ndarray):
+        self._control[:] = action[:, None, :]
         self._pool.rollout(
             self._models, self._datas, self._x, self._control,
             skip_checks=True, nstep=self.task.frame_skip,
             state=self._state_out, sensordata=self._sensor_out,
             chunk_size=self.chunk_size,
         )
-        new_x = self._state_out[:, -1]
-        t = self.layout["time"]
-        # MuJoCo resets a diverged MjData (time back to 0) and steps on, so a
-        # control step that advanced time by less than frame_skip substeps diverged.
-        advanced = new_x[:, t][:, 0] - self._x[:, t][:, 0]
-        bad = ~np.isfinite(new_x).all(axis=1) | (advanced < self._step_time - 0.5 * self._dt)
-        newly = bad & ~self.diverged
-        self.diverged |= newly
-        ok = ~self.diverged
-        self._x[ok] = new_x[ok]
-        self._sensordata[ok] = self._sensor_out[ok, -1]
-        self.step_index += 1
-        return self.state()
+        return self._state_out[:, -1], self._sensor_out[:, -1], None
+
+    def _advance_batch(self, action: np.ndarray):
+        b, v, lay, x = self._batch, self._views, self.layout, self._new_x
+        v["ctrl"][:] = action
+        before = b.warning[:, self._warn_idx, 1].copy()
+        failed = np.zeros(self.n, dtype=bool)
+        try:
+            b.step(nstep=self.task.frame_skip)
+        except mujoco.batch.SimulationError as exc:  # those episodes kept their state
+            failed[exc.ids] = True
+        warned = (b.warning[:, self._warn_idx, 1] != before).any(axis=1) | failed
+        x[:, lay["time"].start] = v["time"]
+        x[:, lay["qpos"]] = v["qpos"]
+        x[:, lay["qvel"]] = v["qvel"]
+        if self.model.na:
+            x[:, lay["act"]] = v["act"]
+        sensor = v.get("sensordata", self._sensordata)
+        return x, sensor, warned

@@ -1,7 +1,12 @@
+from pathlib import Path
+
 import mujoco
 import numpy as np
+import pytest
 
+import tasks.pendulum
 from mjrl import registry
+from mjrl.errors import ConfigError
 from mjrl.sim import BatchSim
 
 
@@ -45,3 +50,116 @@ def test_reset_is_seeded():
     c = task.initial_batch(np.random.default_rng(8), 4)
     np.testing.assert_array_equal(a.qpos, b.qpos)
     assert not np.allclose(a.qpos, c.qpos)
+
+
+def _pendulum_models(task, n):
+    models = []
+    for i in range(n):
+        m = mujoco.MjModel.from_xml_path(str(Path(tasks.pendulum.__file__).parent / task.xml))
+        m.body_mass[1:] *= 1.0 + 0.5 * i  # per-episode masses
+        models.append(m)
+    return models
+
+
+@pytest.mark.parametrize("engine", ["rollout", "batch"])
+def test_per_episode_models_match_mj_step(engine):
+    task = registry.make("pendulum-swingup")
+    n = 3
+    models = _pendulum_models(task, n)
+    sim = BatchSim(task, n, nthread=2, models=models, engine=engine)
+    state = sim.reset(np.random.default_rng(0))
+    action = np.full((n, 1), 0.7)
+    for _ in range(5):
+        got = sim.step(action)
+    for i, m in enumerate(models):
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = state.qpos[i], state.qvel[i]
+        d.ctrl[:] = action[i]
+        mujoco.mj_step(m, d, nstep=5 * task.frame_skip)
+        np.testing.assert_allclose(got.qpos[i], d.qpos, atol=1e-12)
+    assert not np.allclose(got.qpos[0], got.qpos[2])  # the masses mattered
+
+
+def test_models_must_match_the_episodes():
+    task = registry.make("pendulum-swingup")
+    with pytest.raises(ConfigError, match="one model per episode"):
+        BatchSim(task, 3, models=[task.model])
+    other = registry.make("cartpole-swingup").model
+    with pytest.raises(ConfigError, match="does not match"):
+        BatchSim(task, 1, models=[other])
+    with pytest.raises(ConfigError, match="unknown sim engine"):
+        BatchSim(task, 1, engine="warp")
+
+
+@pytest.mark.parametrize("engine", ["rollout", "batch"])
+def test_nonfinite_action_and_blowup_end_only_that_episode(engine):
+    task = registry.make("cartpole-swingup")
+    sim = BatchSim(task, 4, nthread=2, engine=engine)
+    sim.reset(np.random.default_rng(0))
+    action = np.zeros((4, 1))
+    action[1] = np.nan
+    sim.step(action)
+    assert sim.diverged.tolist() == [False, True, False, False]
+    good = sim.state()
+    # A velocity blow-up mid-episode, behind set_state's back as a real one would be:
+    # MuJoCo warns (bad qvel), resets that episode and steps on.
+    if engine == "rollout":
+        sim._x[2, sim.layout["qvel"].start + 1] = 1e12
+    else:
+        sim._views["qvel"][2, 1] = 1e12
+    sim.step(np.zeros((4, 1)))
+    assert sim.diverged.tolist() == [False, True, True, False]
+    after = sim.step(np.zeros((4, 1)))
+    assert np.isfinite(after.qpos).all()
+    np.testing.assert_array_equal(after.qpos[[1, 2]], good.qpos[[1, 2]])  # frozen
+    assert not np.allclose(after.qpos[[0, 3]], good.qpos[[0, 3]])  # the others ran on
+
+
+def test_nonfinite_initial_state_is_flagged_at_once():
+    task = registry.make("pendulum-swingup")
+    sim = BatchSim(task, 3, nthread=1)
+    state = sim.reset(np.random.default_rng(0))
+    state.qpos[0] = np.inf
+    sim.set_state(state)
+    assert sim.diverged.tolist() == [True, False, False]
+
+
+def test_batch_engine_flags_the_reset_that_time_cannot_see():
+    # A bad state at time 0 is reset by MuJoCo and stepped on, so its time still
+    # advances by the full control step; only the warning counters show it.
+    task = registry.make("pendulum-swingup")
+    sim = BatchSim(task, 3, nthread=1, engine="batch")
+    sim.reset(np.random.default_rng(0))
+    sim._views["qvel"][1] = 1e12
+    sim.step(np.zeros((3, 1)))
+    assert sim.diverged.tolist() == [False, True, False]
+
+
+def test_sample_counts_divergence_and_restores_torch_threads():
+    import torch
+
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+    from mjrl.rollout import sample
+
+    task = registry.make("pendulum-swingup")
+
+    class Blowup(GaussianMLP):  # NaN actions for episode 0 from step 3 on
+        calls = 0
+
+        def act(self, obs, generator=None, deterministic=False):
+            a = super().act(obs, generator, deterministic)
+            Blowup.calls += 1
+            if Blowup.calls > 3:
+                a[0] = float("nan")
+            return a
+
+    before = torch.get_num_threads()
+    sim = BatchSim(task, 3, nthread=2)
+    traj = sample(Blowup(task.obs_dim, task.act_dim), sim, ObsNormalizer(task.obs_dim),
+                  np.random.default_rng(0), horizon=10, record_qpos=False)
+    assert torch.get_num_threads() == before
+    assert traj.diverged.tolist() == [True, False, False]
+    assert traj.mask[:, 0].tolist() == [1.0] * 3 + [0.0] * 7
+    assert traj.mask[:, 1:].all() and traj.qpos is None
+    assert torch.isfinite(traj.cost).all() and traj.env_steps == 3 + 2 * 10

@@ -1,0 +1,508 @@
+"""Sampling throughput: mjrl's BatchSim sampler against its peers and the physics limit.
+
+Measured in one run, on the same model, frame skip and policy network (mjrl's
+Gaussian MLP, 2 x 64 tanh, one torch thread), in env steps per second (one env
+step = one control step, all frame-skip substeps included):
+
+1. mjrl: ``sample(policy, BatchSim(task, N, nthread=T))``, the sampler that
+   ``mjrl train`` uses (rollout engine; the batch engine is shown too);
+2. gymnasium's ``SyncVectorEnv`` of N copies of the matching gymnasium env
+   with the same policy in the loop, as a CleanRL or SB3 user samples today;
+3. EnvPool's synchronous C++ env (N envs, batch size N, T threads), if the
+   optional ``bench`` extra is installed (``pip install -e ".[bench]"``);
+4. the physics limit: the single-thread rate of the bare model stepped
+   natively (one MjData, actions held for the frame skip), times T.
+
+Timings on a shared machine are noisy, so every repeat runs all methods back to
+back (in a rotating order) and the ratios are taken within a repeat; the table
+shows the median and the [min, max] over repeats.
+
+Tasks: ``half-cheetah`` (gymnasium HalfCheetah-v5: half_cheetah.xml, frame
+skip 5, obs = qpos[1:], qvel) and ``cartpole`` (gymnasium InvertedPendulum-v5:
+inverted_pendulum.xml, frame skip 2, obs = qpos, qvel). If the registry has a
+``half-cheetah`` task with the same model (the gymnasium mirror), it is used.
+
+    python bench/throughput.py                 # a few minutes on 2 cores
+    python bench/throughput.py --quick         # under a minute
+    mjrl bench throughput --repeats 5 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from mjrl import registry
+from mjrl.errors import MjrlError
+from mjrl.normalizer import ObsNormalizer
+from mjrl.policies import GaussianMLP
+from mjrl.rollout import sample
+from mjrl.sim import BatchSim, available_cores
+from mjrl.task import State, Task
+
+GYM_ASSETS = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets"
+TARGETS = {"gymnasium": 3.5, "envpool": 1.15, "limit": 0.85}  # half-cheetah, N >= 64
+
+
+class HalfCheetahBench(Task):
+    """gymnasium HalfCheetah-v5 as an mjrl task (the benchmark's own copy)."""
+
+    name = "half-cheetah-bench"
+    xml = str(GYM_ASSETS / "half_cheetah.xml")
+    horizon = 1000
+    frame_skip = 5
+    discount = 0.99
+    description = "gymnasium HalfCheetah-v5 model, obs and cost (cost = -reward)"
+
+    def initial_state(self, rng: np.random.Generator, n: int):
+        m = self.model
+        return (m.qpos0 + rng.uniform(-0.1, 0.1, (n, m.nq)),
+                0.1 * rng.standard_normal((n, m.nv)))
+
+    def observe(self, state: State) -> np.ndarray:
+        return np.concatenate([state.qpos[:, 1:], state.qvel], axis=1)
+
+    def transition_cost(self, state, action, next_state) -> np.ndarray:
+        x_velocity = (next_state.qpos[:, 0] - state.qpos[:, 0]) / self.dt
+        return -(x_velocity - 0.1 * np.sum(action**2, axis=1))
+
+
+class InvertedPendulumBench(Task):
+    """gymnasium InvertedPendulum-v5 (a cart-pole) as an mjrl task."""
+
+    name = "inverted-pendulum-bench"
+    xml = str(GYM_ASSETS / "inverted_pendulum.xml")
+    horizon = 1000
+    frame_skip = 2
+    discount = 0.99
+    description = "gymnasium InvertedPendulum-v5 model, obs and cost (cost = -reward)"
+
+    def initial_state(self, rng: np.random.Generator, n: int):
+        m = self.model
+        return (m.qpos0 + rng.uniform(-0.01, 0.01, (n, m.nq)),
+                rng.uniform(-0.01, 0.01, (n, m.nv)))
+
+    def observe(self, state: State) -> np.ndarray:
+        return np.concatenate([state.qpos, state.qvel], axis=1)
+
+    def cost(self, state, action) -> np.ndarray:
+        return -np.ones(state.n)
+
+    def terminal(self, state: State) -> np.ndarray:
+        return np.abs(state.qpos[:, 1]) > 0.2
+
+
+# benchmark name -> (fallback task class, gymnasium/EnvPool id, registry name to prefer)
+TASKS = {
+    "half-cheetah": (HalfCheetahBench, "HalfCheetah-v5", "half-cheetah"),
+    "cartpole": (InvertedPendulumBench, "InvertedPendulum-v5", None),
+}
+
+
+def bench_task(kind: str) -> Task:
+    """The mjrl task for ``kind``: the registry's mirror if it has the same model."""
+    cls, _, preferred = TASKS[kind]
+    local = cls()
+    if preferred is not None:
+        try:
+            task = registry.make(preferred)
+            m, ref = task.model, local.model
+            if (task.frame_skip, m.nq, m.nv, m.nu, task.obs_dim) == (
+                    local.frame_skip, ref.nq, ref.nv, ref.nu, local.obs_dim) \
+                    and m.opt.timestep == ref.opt.timestep:
+                return task
+        except MjrlError:
+            pass
+    return local
+
+
+def make_policy(task: Task, seed: int = 0) -> GaussianMLP:
+    torch.manual_seed(seed)
+    return GaussianMLP(task.obs_dim, task.act_dim, hidden=(64, 64), activation="tanh")
+
+
+# --- the methods: each returns env steps per second ------------------------------------
+
+
+class MjrlSampler:
+    def __init__(self, task, n, threads, engine="rollout", seconds=1.0):
+        self.task, self.n = task, n
+        self.sim = BatchSim(task, n, nthread=threads, engine=engine)
+        self.policy = make_policy(task)
+        self.norm = ObsNormalizer(task.obs_dim)
+        self.gen = torch.Generator().manual_seed(0)
+        self.seed = 0
+        self.horizon = 10
+        rate = self.run(warmup=True)
+        self.horizon = int(np.clip(rate * seconds / n, 10, 1000))
+
+    def run(self, warmup=False) -> float:
+        self.seed += 1
+        t = time.perf_counter()
+        traj = sample(self.policy, self.sim, self.norm, np.random.default_rng(self.seed),
+                      self.gen, horizon=self.horizon)
+        dt = time.perf_counter() - t
+        self.diverged = int(traj.diverged.sum())
+        return self.n * self.horizon / dt
+
+    def close(self):
+        self.sim.close()
+
+
+def _policy_actions(policy, obs: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        return policy.act(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
+
+
+class GymSync:
+    """gymnasium SyncVectorEnv, the policy in the loop."""
+
+    def __init__(self, task, gym_id, n, seconds=1.0):
+        import gymnasium as gym
+
+        self.n = n
+        self.env = gym.vector.SyncVectorEnv([lambda: gym.make(gym_id) for _ in range(n)])
+        self.policy = make_policy(task)
+        self.obs, _ = self.env.reset(seed=0)
+        self.steps = 5
+        rate = self.run()
+        self.steps = int(np.clip(rate * seconds / n, 5, 100000))
+
+    def run(self) -> float:
+        t = time.perf_counter()
+        obs = self.obs
+        for _ in range(self.steps):
+            a = _policy_actions(self.policy, obs).astype(np.float64)
+            obs, _, _, _, _ = self.env.step(a)
+        self.obs = obs
+        return self.n * self.steps / (time.perf_counter() - t)
+
+    def close(self):
+        self.env.close()
+
+
+def envpool_status() -> tuple[bool, str]:
+    try:
+        import envpool
+    except Exception as exc:  # ImportError, or a broken binary wheel
+        return False, f"not importable: {type(exc).__name__}: {' '.join(str(exc).split())}"
+    return True, f"EnvPool {getattr(envpool, '__version__', '?')}"
+
+
+class EnvPoolSync:
+    """EnvPool's synchronous mode (batch_size = num_envs), the policy in the loop."""
+
+    def __init__(self, task, gym_id, n, threads, seconds=1.0):
+        import envpool
+
+        self.n = n
+        self.env = envpool.make(gym_id, env_type="gymnasium", num_envs=n, batch_size=n,
+                                num_threads=threads, seed=0)
+        self.policy = make_policy(task)
+        self.obs, _ = self.env.reset()
+        self.steps = 5
+        rate = self.run()
+        self.steps = int(np.clip(rate * seconds / n, 5, 100000))
+
+    def run(self) -> float:
+        t = time.perf_counter()
+        obs = self.obs
+        for _ in range(self.steps):
+            obs, _, _, _, _ = self.env.step(_policy_actions(self.policy, obs))
+        self.obs = obs
+        return self.n * self.steps / (time.perf_counter() - t)
+
+    def close(self):
+        self.env.close()
+
+
+class PhysicsLimit:
+    """Single-thread native stepping of the bare model: one MjData, actions held.
+
+    ``mujoco.rollout`` on the calling thread runs mj_step in C with no Python in
+    the loop; actions are drawn like the policy's initial ones (N(0, e^-0.5)),
+    and the state starts from the task's initial distribution.
+    """
+
+    def __init__(self, task, seconds=1.0):
+        self.task, m = task, task.model
+        self.data = mujoco.MjData(m)
+        self.rng = np.random.default_rng(0)
+        self.nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self.steps = 20
+        rate = self.run()
+        self.steps = int(np.clip(rate * seconds, 20, 10**6))
+
+    def run(self) -> float:
+        task, m = self.task, self.task.model
+        fs, H = task.frame_skip, self.steps
+        state = task.initial_batch(self.rng, 1)
+        x0 = np.zeros((1, self.nstate))
+        x0[0, 1:1 + m.nq], x0[0, 1 + m.nq:1 + m.nq + m.nv] = state.qpos[0], state.qvel[0]
+        act = self.rng.normal(0.0, np.exp(-0.5), (1, H, 1, m.nu))
+        control = np.broadcast_to(act, (1, H, fs, m.nu)).reshape(1, H * fs, m.nu).copy()
+        out = np.zeros((1, H * fs, self.nstate))
+        sensor = np.zeros((1, H * fs, m.nsensordata))
+        with mj_rollout.Rollout(nthread=0) as pool:
+            t = time.perf_counter()
+            pool.rollout([m], [self.data], x0, control, skip_checks=True, nstep=H * fs,
+                         state=out, sensordata=sensor, chunk_size=1)
+            dt = time.perf_counter() - t
+        return H / dt
+
+    def close(self):
+        pass
+
+
+# --- measurement ---------------------------------------------------------------------
+
+
+def interleaved(methods: dict, repeats: int, cpu: dict | None = None) -> dict[str, list[float]]:
+    """Run every method once per repeat, rotating the order; rates per method.
+
+    ``cpu`` (if given) collects the process CPU time (all threads) per env step,
+    in microseconds: a measure of work done that shared cores disturb less.
+    """
+    names = list(methods)
+    rates = {k: [] for k in names}
+    for r in range(repeats):
+        order = names[r % len(names):] + names[:r % len(names)]
+        for k in order:
+            gc.collect()
+            c0, t0 = time.process_time(), time.perf_counter()
+            rate = methods[k].run()
+            steps = rate * (time.perf_counter() - t0)
+            rates[k].append(rate)
+            if cpu is not None:
+                cpu.setdefault(k, []).append((time.process_time() - c0) / steps * 1e6)
+    return rates
+
+
+def spread(values) -> tuple[float, float, float]:
+    v = np.asarray(values, dtype=float)
+    return float(np.median(v)), float(v.min()), float(v.max())
+
+
+def fmt_rate(values) -> str:
+    med, lo, hi = spread(values)
+    return f"{med:>10,.0f}  [{lo:,.0f} .. {hi:,.0f}]"
+
+
+def fmt_ratio(values) -> str:
+    med, lo, hi = spread(values)
+    return f"{med:5.2f}  [{lo:.2f} .. {hi:.2f}]"
+
+
+def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
+               engines: bool, envpool_ok: bool, envpool_msg: str) -> dict:
+    task = bench_task(kind)
+    _, gym_id, _ = TASKS[kind]
+    methods = {"mjrl": MjrlSampler(task, n, threads, "rollout", seconds)}
+    if engines:
+        methods["mjrl (batch engine)"] = MjrlSampler(task, n, threads, "batch", seconds)
+    methods["gymnasium"] = GymSync(task, gym_id, n, seconds)
+    if envpool_ok:
+        methods["envpool"] = EnvPoolSync(task, gym_id, n, threads, seconds)
+    methods["limit"] = PhysicsLimit(task, seconds)
+    cpu = {}
+    try:
+        rates = interleaved(methods, repeats, cpu)
+    finally:
+        for m in methods.values():
+            m.close()
+    rates["limit"] = [r * threads for r in rates["limit"]]
+    ratios = {}
+    for peer in ("gymnasium", "envpool", "limit"):
+        if peer in rates:
+            ratios[peer] = [a / b for a, b in zip(rates["mjrl"], rates[peer], strict=True)]
+            if "mjrl (batch engine)" in rates:
+                ratios[peer + " (batch engine)"] = [
+                    a / b for a, b in zip(rates["mjrl (batch engine)"], rates[peer], strict=True)]
+    labels = {
+        "mjrl": f"mjrl BatchSim sampler, rollout engine ({threads} threads)",
+        "mjrl (batch engine)": f"mjrl BatchSim sampler, batch engine ({threads} threads)",
+        "gymnasium": f"gymnasium {gymnasium.__version__} SyncVectorEnv {gym_id} (1 thread)",
+        "envpool": f"{envpool_msg} {gym_id} sync ({threads} threads)",
+        "limit": f"physics limit: 1-thread native mj_step x {threads}",
+    }
+    print(f"\n## {kind}: {task.name} ({Path(str(task.xml)).name}, frame skip {task.frame_skip}), "
+          f"N = {n}, {threads} threads, {repeats} repeats of ~{seconds:g} s per method\n")
+    print("| method | env steps/s median [min .. max] | CPU us per env step (median) |")
+    print("|---|---|---|")
+    for k, v in rates.items():
+        print(f"| {labels[k]} | {fmt_rate(v)} | {np.median(cpu[k]):.1f} |")
+    if not envpool_ok:
+        print(f"| EnvPool {gym_id} | n/a: {envpool_msg} | - |")
+    print("\n| ratio | median [min .. max] | target |\n|---|---|---|")
+    for k, v in ratios.items():
+        peer = k.split(" ")[0]
+        target = TARGETS.get(peer) if kind == "half-cheetah" and n >= 64 else None
+        med = spread(v)[0]
+        verdict = "-" if target is None else f">= {target} {'met' if med >= target else 'NOT met'}"
+        engine = " (batch engine)" if "batch" in k else ""
+        print(f"| mjrl{engine} / {peer} | {fmt_ratio(v)} | {verdict} |")
+    if not envpool_ok:
+        print(f"| mjrl / envpool | n/a: {envpool_msg} | - |")
+    eff = ", ".join(f"{k} {np.median(cpu['limit']) / np.median(cpu[k]):.2f}"
+                    for k in cpu if k != "limit")
+    print("\nCPU efficiency (physics-limit CPU time / method CPU time per env step; 1 = no "
+          f"overhead over bare mj_step): {eff}")
+    return {"task": kind, "n": n, "threads": threads, "rates": rates, "ratios": ratios,
+            "cpu_us_per_step": cpu}
+
+
+def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
+    task = bench_task("half-cheetah")
+    gym_id = TASKS["half-cheetah"][1]
+    rows = []
+    limit = PhysicsLimit(task, seconds)
+    print(f"\n## scaling: half-cheetah, mjrl sampler (rollout engine) vs the physics limit "
+          f"and EnvPool, {repeats} repeats of ~{seconds:g} s\n")
+    head = "| N | threads | mjrl env steps/s | mjrl / limit |"
+    head += " EnvPool env steps/s | mjrl / EnvPool |" if envpool_ok else ""
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for n in ns:
+        for t in threads_list:
+            methods = {"mjrl": MjrlSampler(task, n, t, "rollout", seconds), "limit": limit}
+            if envpool_ok:
+                methods["envpool"] = EnvPoolSync(task, gym_id, n, t, seconds)
+            try:
+                rates = interleaved(methods, repeats)
+            finally:
+                for k, m in methods.items():
+                    if k != "limit":
+                        m.close()
+            lim = [r * t for r in rates["limit"]]
+            row = {"n": n, "threads": t, "mjrl": rates["mjrl"], "limit": lim,
+                   "mjrl/limit": [a / b for a, b in zip(rates["mjrl"], lim, strict=True)]}
+            line = f"| {n} | {t} | {fmt_rate(rates['mjrl'])} | {fmt_ratio(row['mjrl/limit'])} |"
+            if envpool_ok:
+                row["envpool"] = rates["envpool"]
+                row["mjrl/envpool"] = [a / b for a, b in
+                                       zip(rates["mjrl"], rates["envpool"], strict=True)]
+                line += f" {fmt_rate(rates['envpool'])} | {fmt_ratio(row['mjrl/envpool'])} |"
+            print(line, flush=True)
+            rows.append(row)
+    return rows
+
+
+def memory_probe(n: int, horizon: int, threads: int) -> dict:
+    """Peak resident memory of sampling n episodes of horizon steps, in a fresh process."""
+    code = (
+        "import resource, sys, time, json\n"
+        "sys.path.insert(0, %r)\n"
+        "import numpy as np, torch\n"
+        "from throughput import bench_task, make_policy\n"
+        "from mjrl.normalizer import ObsNormalizer\n"
+        "from mjrl.rollout import sample\n"
+        "from mjrl.sim import BatchSim\n"
+        "task = bench_task('half-cheetah'); pol = make_policy(task)\n"
+        "sim = BatchSim(task, %d, nthread=%d)\n"
+        "sample(pol, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(0), horizon=2)\n"
+        "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "t = time.perf_counter()\n"
+        "tr = sample(pol, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(1),"
+        " horizon=%d, record_qpos=%s)\n"
+        "dt = time.perf_counter() - t\n"
+        "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "nbytes = sum(v.numel() * v.element_size() for v in (tr.obs, tr.raw_obs, tr.act,"
+        " tr.cost, tr.mask)) + tr.time.nbytes + (tr.qpos.nbytes if tr.qpos is not None else 0)\n"
+        "print(json.dumps({'peak_mb': peak, 'before_mb': base, 'traj_mb': nbytes / 2**20,"
+        " 'seconds': dt}))\n"
+    )
+    out = {}
+    for record in (True, False):
+        proc = subprocess.run([sys.executable, "-c", code % (str(Path(__file__).parent), n,
+                                                              threads, horizon, record)],
+                              capture_output=True, text=True, check=True)
+        out["with qpos" if record else "without qpos"] = json.loads(proc.stdout.strip()
+                                                                    .splitlines()[-1])
+    print(f"\n## memory: sampling N = {n} episodes of H = {horizon} steps on half-cheetah "
+          "(fresh process, peak resident set)\n")
+    print("| Trajectories | peak RSS MB | RSS before sampling MB | trajectory arrays MB | "
+          "seconds |\n|---|---|---|---|---|")
+    for k, v in out.items():
+        print(f"| {k} (record_qpos={'True' if k == 'with qpos' else 'False'}) | "
+              f"{v['peak_mb']:.0f} | {v['before_mb']:.0f} | {v['traj_mb']:.1f} | "
+              f"{v['seconds']:.1f} |")
+    return out
+
+
+def machine() -> str:
+    cpu = platform.processor() or "?"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{cpu}, {os.cpu_count()} logical CPUs ({available_cores()} available), "
+            f"load average {load:.1f} at start; Python {platform.python_version()}, "
+            f"mujoco {mujoco.__version__}, torch {torch.__version__}, numpy {np.__version__}, "
+            f"gymnasium {gymnasium.__version__}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mjrl bench throughput", description=__doc__.split("\n")[0])
+    p.add_argument("--n", type=int, default=64, help="episodes N for the main tables (64)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads T for the main tables (default: the cores available)")
+    p.add_argument("--repeats", type=int, default=3, help="interleaved repeats (3)")
+    p.add_argument("--seconds", type=float, default=1.5, help="seconds per method per repeat")
+    p.add_argument("--tasks", default="half-cheetah,cartpole", help="main-table tasks")
+    p.add_argument("--scaling-n", default="1,8,64,256,1024", help="N values of the scaling table")
+    p.add_argument("--scaling-threads", default="1,2", help="thread counts of the scaling table")
+    p.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    p.add_argument("--no-engines", action="store_true", help="skip the batch-engine rows")
+    p.add_argument("--memory", action="store_true",
+                   help="also measure peak memory of N=256 x H=1000 half-cheetah sampling")
+    p.add_argument("--quick", action="store_true",
+                   help="1 repeat of 0.5 s, scaling over N = 8, 64, 256 only")
+    p.add_argument("--json", help="write all rates and ratios to this JSON file")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.quick:
+        args.repeats, args.seconds, args.scaling_n = 1, 0.5, "8,64,256"
+    threads = args.threads or available_cores()
+    torch.set_num_threads(1)
+    ok, msg = envpool_status()
+    print(f"# mjrl sampling throughput\n\nmachine: {machine()}\n")
+    print(f"command: {' '.join(['python bench/throughput.py', *(argv or sys.argv[1:])])}")
+    if not ok:
+        print(f"\nEnvPool: {msg} (install it with `pip install -e \".[bench]\"`)")
+    result = {"machine": machine(), "tables": [], "scaling": None}
+    for kind in args.tasks.split(","):
+        result["tables"].append(main_table(kind.strip(), args.n, threads, args.repeats,
+                                           args.seconds, not args.no_engines, ok, msg))
+    if not args.no_scaling:
+        result["scaling"] = scaling_table([int(v) for v in args.scaling_n.split(",")],
+                                          [int(v) for v in args.scaling_threads.split(",")],
+                                          max(1, args.repeats - 1), args.seconds / 2, ok)
+    if args.memory:
+        result["memory"] = memory_probe(256, 1000, threads)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

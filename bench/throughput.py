@@ -371,7 +371,7 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     limit = PhysicsLimit(task, seconds)
     print(f"\n## scaling: half-cheetah, mjrl sampler (rollout engine) vs the physics limit "
           f"and EnvPool, {repeats} repeats of ~{seconds:g} s\n")
-    head = "| N | threads | mjrl env steps/s | mjrl / limit |"
+    head = "| N | threads | mjrl env steps/s | mjrl / limit | mjrl CPU efficiency |"
     head += " EnvPool env steps/s | mjrl / EnvPool |" if envpool_ok else ""
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
@@ -380,16 +380,20 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
             methods = {"mjrl": MjrlSampler(task, n, t, "rollout", seconds), "limit": limit}
             if envpool_ok:
                 methods["envpool"] = EnvPoolSync(task, gym_id, n, t, seconds)
+            cpu = {}
             try:
-                rates = interleaved(methods, repeats)
+                rates = interleaved(methods, repeats, cpu)
             finally:
                 for k, m in methods.items():
                     if k != "limit":
                         m.close()
             lim = [r * t for r in rates["limit"]]
             row = {"n": n, "threads": t, "mjrl": rates["mjrl"], "limit": lim,
-                   "mjrl/limit": [a / b for a, b in zip(rates["mjrl"], lim, strict=True)]}
-            line = f"| {n} | {t} | {fmt_rate(rates['mjrl'])} | {fmt_ratio(row['mjrl/limit'])} |"
+                   "mjrl/limit": [a / b for a, b in zip(rates["mjrl"], lim, strict=True)],
+                   "cpu_us_per_step": cpu}
+            eff = np.median(cpu["limit"]) / np.median(cpu["mjrl"])
+            line = (f"| {n} | {t} | {fmt_rate(rates['mjrl'])} | {fmt_ratio(row['mjrl/limit'])} "
+                    f"| {eff:.2f} |")
             if envpool_ok:
                 row["envpool"] = rates["envpool"]
                 row["mjrl/envpool"] = [a / b for a, b in
@@ -402,8 +406,14 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
 
 def memory_probe(n: int, horizon: int, threads: int) -> dict:
     """Peak resident memory of sampling n episodes of horizon steps, in a fresh process."""
+    # VmHWM, the peak resident set of this process image: ru_maxrss would inherit
+    # the parent's peak across fork + exec on Linux.
     code = (
-        "import resource, sys, time, json\n"
+        "import sys, time, json\n"
+        "def hwm():\n"
+        "    for line in open('/proc/self/status'):\n"
+        "        if line.startswith('VmHWM'):\n"
+        "            return int(line.split()[1]) / 1024\n"
         "sys.path.insert(0, %r)\n"
         "import numpy as np, torch\n"
         "from throughput import bench_task, make_policy\n"
@@ -413,12 +423,12 @@ def memory_probe(n: int, horizon: int, threads: int) -> dict:
         "task = bench_task('half-cheetah'); pol = make_policy(task)\n"
         "sim = BatchSim(task, %d, nthread=%d)\n"
         "sample(pol, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(0), horizon=2)\n"
-        "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "base = hwm()\n"
         "t = time.perf_counter()\n"
         "tr = sample(pol, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(1),"
         " horizon=%d, record_qpos=%s)\n"
         "dt = time.perf_counter() - t\n"
-        "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "peak = hwm()\n"
         "nbytes = sum(v.numel() * v.element_size() for v in (tr.obs, tr.raw_obs, tr.act,"
         " tr.cost, tr.mask)) + tr.time.nbytes + (tr.qpos.nbytes if tr.qpos is not None else 0)\n"
         "print(json.dumps({'peak_mb': peak, 'before_mb': base, 'traj_mb': nbytes / 2**20,"
@@ -480,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    sys.stdout.reconfigure(line_buffering=True)  # tables appear as they are measured
     if args.quick:
         args.repeats, args.seconds, args.scaling_n = 1, 0.5, "8,64,256"
     threads = args.threads or available_cores()

@@ -163,3 +163,20 @@ def test_sample_counts_divergence_and_restores_torch_threads():
     assert traj.mask[:, 0].tolist() == [1.0] * 3 + [0.0] * 7
     assert traj.mask[:, 1:].all() and traj.qpos is None
     assert torch.isfinite(traj.cost).all() and traj.env_steps == 3 + 2 * 10
+
+
+def test_sampler_normalizes_exactly_like_the_normalizer():
+    import torch
+
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.rollout import _normalizer_fn
+
+    norm = ObsNormalizer(5, clip=3.0)
+    rng = np.random.default_rng(0)
+    o = rng.normal(0, 4, (64, 5))
+    np.testing.assert_array_equal(_normalizer_fn(norm)(o), norm(o).numpy())  # no stats yet
+    norm.update(rng.normal(1, 2, (500, 5)))
+    got = _normalizer_fn(norm)(o)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, norm(o).numpy())
+    assert torch.equal(torch.from_numpy(got), norm(torch.from_numpy(o)))

@@ -1,0 +1,52 @@
+"""The throughput benchmark runs end to end at a tiny size (speed is not asserted)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+
+import throughput  # noqa: E402
+
+
+def test_main_table_measures_every_method(capsys):
+    ok, msg = throughput.envpool_status()
+    result = throughput.main_table("half-cheetah", 4, 2, repeats=2, seconds=0.02, engines=True,
+                                   envpool_ok=ok, envpool_msg=msg)
+    out = capsys.readouterr().out
+    expected = {"mjrl", "mjrl (batch engine)", "gymnasium", "limit"}
+    expected |= {"envpool"} if ok else set()
+    assert set(result["rates"]) == expected
+    for rates in result["rates"].values():
+        assert len(rates) == 2 and all(np.isfinite(r) and r > 0 for r in rates)
+    assert "mjrl / gymnasium" in out and "mjrl / limit" in out
+    assert ("mjrl / envpool" in out) and (ok or "n/a" in out)
+
+
+def test_bench_task_matches_gymnasium_half_cheetah():
+    import gymnasium as gym
+
+    task = throughput.bench_task("half-cheetah")
+    env = gym.make("HalfCheetah-v5")
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    state = task.initial_batch(np.random.default_rng(0), 1)
+    u.set_state(state.qpos[0], state.qvel[0])
+    np.testing.assert_allclose(task.observe(state)[0], u._get_obs())
+    a = np.linspace(-0.9, 0.9, 6)
+    _, reward, *_ = env.step(a)
+    from mjrl.sim import BatchSim
+
+    sim = BatchSim(task, 1, nthread=1)
+    sim.set_state(state)
+    nxt = sim.step(a[None])
+    np.testing.assert_allclose(task.transition_cost(state, a[None], nxt)[0], -reward, atol=1e-9)
+    np.testing.assert_allclose(task.observe(nxt)[0], u._get_obs(), atol=1e-12)
+
+
+def test_cli_reaches_the_benchmark(capsys):
+    from mjrl.cli import main
+
+    assert main(["bench", "throughput", "--help"]) == 0
+    assert "--repeats" in capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""The ``mjrl`` command: train, eval, tasks, bench.
+"""The ``mjrl`` command: train, eval, record, replay, tasks, bench.
 
 User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 """
@@ -6,21 +6,43 @@ User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 from mjrl.config import TrainConfig, coerce, load_toml
-from mjrl.errors import ConfigError, MjrlError
+from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, status 2, no usage dump
-        self.exit(2, f"mjrl: error: {message} (see `{self.prog} --help`)\n")
+        self.exit(2, f"mjrl: error: {message}{self._suggest(message)} "
+                  f"(see `{self.prog} --help`)\n")
+
+    def _suggest(self, message: str) -> str:
+        """Name the closest known option for an unrecognized ``--flag``."""
+        if not message.startswith("unrecognized arguments:"):
+            return ""
+        known = set(self._option_string_actions)
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    known.update(sub._option_string_actions)
+        hints = []
+        for word in message.split(":", 1)[1].split():
+            flag = word.split("=", 1)[0]
+            close = difflib.get_close_matches(flag, sorted(known), n=1) if flag[:2] == "--" else []
+            if close:
+                hints.append(f"{close[0]} instead of {flag}")
+        return f"; did you mean {', '.join(hints)}?" if hints else ""
 
 
 def _add_config_flags(p: argparse.ArgumentParser) -> None:
     defaults = TrainConfig()
     for f in fields(TrainConfig):
+        if f.name == "task_options":  # given as repeatable --task-option KEY=VALUE
+            continue
         flag = "--" + f.name.replace("_", "-")
         default = getattr(defaults, f.name)
         help_text = f"{f.metadata.get('help', '')} (default: {default})"
@@ -44,7 +66,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="TOML file of training options ([train] table)")
     t.add_argument("--out", help="run directory (default: runs/<task>-<timestamp>)")
     t.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    t.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue the run in RUN_DIR from its checkpoint, with its saved config "
+                   "(--iterations may be raised)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--task-option", dest="task_option", action="append", metavar="KEY=VALUE",
+                   help="task option, repeatable: obs=task|full|positions, obs_noise=S, "
+                   "actuator_failure=P, process_noise=S, randomize.mass|damping|length=R "
+                   "(replaces the config file's task_options)")
     _add_config_flags(t)
 
     e = sub.add_parser("eval", help="evaluate a trained run's deterministic policy")
@@ -52,7 +81,31 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=20, help="episodes K (default: 20)")
     e.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
-    sub.add_parser("tasks", help="list the available tasks")
+    r = sub.add_parser("record", help="record episodes of a policy into a rerun .rrd file",
+                       description="Record deterministic episodes of a trained run's policy "
+                       "(or of the initial policy, for a bare task name) into a rerun .rrd "
+                       "file, with the run's training curves when it has metrics.jsonl.")
+    r.add_argument("source", metavar="RUN_OR_TASK", help="run directory, checkpoint.pt or task")
+    r.add_argument("--episodes", type=int, default=3, help="episodes N (default: 3)")
+    r.add_argument("--out", help="output .rrd (default: <task>-iter<iteration>.rrd)")
+    r.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
+
+    p_replay = sub.add_parser("replay", help="open a .rrd recording, or render it headless",
+                              description="Open a recording in the rerun viewer (needs a "
+                              "display), or with --screenshot render one frame headless "
+                              "(needs a Vulkan adapter, e.g. Debian's mesa-vulkan-drivers).")
+    p_replay.add_argument("file", help="a .rrd file written by mjrl")
+    p_replay.add_argument("--screenshot", metavar="PNG", help="render headless into this PNG")
+    p_replay.add_argument("--step", type=int, help="control step to show (default: the last)")
+    p_replay.add_argument("--show", choices=("window", "3d", "training"), default="window",
+                          help="the episode's whole layout, its 3D view only, or the "
+                          "training curves (default: window)")
+    p_replay.add_argument("--iteration", type=int, help="recorded iteration (default: latest)")
+    p_replay.add_argument("--episode", type=int, default=0, help="episode (default: 0)")
+    p_replay.add_argument("--size", default="1280x720", help="image size WxH (default: 1280x720)")
+
+    ts = sub.add_parser("tasks", help="list the available tasks")
+    ts.add_argument("--task-file", help="also list the tasks defined in this Python file")
 
     b = sub.add_parser("bench", help="run a benchmark from bench/ (throughput)",
                        description="Run a benchmark script from the checkout's bench/ folder; "
@@ -62,28 +115,73 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _given_overrides(args: argparse.Namespace) -> dict:
+    """The config options given as flags, coerced to their types."""
+    return {f.name: coerce(f, getattr(args, f.name), origin="command line")
+            for f in fields(TrainConfig) if getattr(args, f.name, None) is not None}
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg = load_toml(args.config) if args.config else TrainConfig()
-    overrides = {}
-    by_name = {f.name: f for f in fields(TrainConfig)}
-    for name, f in by_name.items():
-        value = getattr(args, name, None)
-        if value is not None:
-            overrides[name] = coerce(f, value, origin="command line")
+    overrides = _given_overrides(args)
     if args.task_name:
         if args.task is not None and args.task != args.task_name:
             raise ConfigError(f"two tasks given: {args.task_name!r} and --task {args.task!r}")
         overrides["task"] = args.task_name
-    return cfg.with_overrides(overrides, origin="command line").validate()
+    if getattr(args, "task_option", None):
+        overrides["task_options"] = args.task_option
+    cfg = cfg.with_overrides(overrides, origin="command line")
+    if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
+        cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
+        if args.task_file and not args.task_name and args.task is None and not args.config:
+            cfg = cfg.with_overrides({"task": _only_task(cfg.task_file)})
+    return cfg.validate()
+
+
+def _only_task(task_file: str) -> str:
+    """The task a file defines, when it defines exactly one (``mjrl train --task-file f.py``)."""
+    from mjrl import registry
+
+    names = registry.load_task_file(task_file)
+    if len(names) != 1:
+        raise ConfigError(f"task file {task_file} defines {len(names)} tasks "
+                          f"({', '.join(names)}); name one: mjrl train TASK --task-file ...")
+    return names[0]
+def _resume(args):
+    from mjrl.train import resume
+
+    if args.overwrite:
+        raise ConfigError("--resume and --overwrite contradict each other: --resume continues "
+                          f"{args.resume}, --overwrite would erase it; pass only one")
+    if args.config:
+        raise ConfigError("--config cannot be used with --resume: a resumed run keeps its saved "
+                          f"config ({args.resume}/config.toml)")
+    if args.out and args.out != args.resume:
+        raise ConfigError(f"--out {args.out} differs from --resume {args.resume}: a resumed run "
+                          "writes into its own directory; drop --out")
+    overrides = _given_overrides(args)
+    if args.task_name:
+        overrides["task"] = args.task_name
+    if getattr(args, "task_option", None):
+        overrides["task_options"] = args.task_option
+    return resume(args.resume, overrides, progress=not args.no_progress)
 
 
 def cmd_train(args) -> int:
     from mjrl import registry
     from mjrl.train import train
 
-    cfg = config_from_args(args)
-    registry.make(cfg.task)  # fail fast on an unknown task, before any directory is made
-    result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    if args.resume:
+        result = _resume(args)
+        cfg = result.config
+    else:
+        cfg = config_from_args(args)
+        # fail fast on an unknown or broken task, before any directory is made
+        registry.make(cfg.task, task_file=cfg.task_file or None, options=cfg.task_options)
+        result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    if not result.metrics:
+        print(f"run directory: {result.run_dir} (no iterations)")
+        return 0
     first, last = result.metrics[0], result.metrics[-1]
     print(f"run directory: {result.run_dir}")
     print(f"mean episode cost: first iteration {first['cost_mean']:.3f}, "
@@ -91,6 +189,9 @@ def cmd_train(args) -> int:
           f"{last['wall_seconds']:.0f} s)")
     print(f"deterministic policy over {cfg.eval_episodes} episodes: "
           f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}")
+    if "score_mean" in last:
+        print(f"{result.learner.task.benchmark} score (mean episode return): "
+              f"last iteration {last['score_mean']:.3f}")
     return 0
 
 
@@ -105,18 +206,78 @@ def cmd_eval(args) -> int:
     print(f"{learner.task.name}: deterministic policy (iteration {learner.iteration}) over "
           f"{args.episodes} episodes: episode cost {float(cost.mean()):.3f} "
           f"+- {float(cost.std(unbiased=False)):.3f} (mean +- std)")
+    score = learner.task.benchmark_score(cost.double().numpy(), traj.mask.sum(0).numpy())
+    if score is not None:
+        print(f"{learner.task.benchmark} score (episode return): {float(score.mean()):.3f} "
+              f"+- {float(score.std()):.3f}")
+    return 0
+
+
+def cmd_record(args) -> int:
+    from pathlib import Path
+
+    from mjrl import registry
+    from mjrl.config import TrainConfig
+    from mjrl.train import build, evaluate, load_learner
+    from viz.curves import read_metrics
+    from viz.recorder import Recording
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    source = Path(args.source)
+    metrics = []
+    if source.exists():
+        learner = load_learner(source)
+        run_dir = source if source.is_dir() else source.parent
+        if (run_dir / "metrics.jsonl").is_file():
+            metrics = read_metrics(run_dir / "metrics.jsonl")
+    else:
+        registry.make(args.source)  # an unknown name: the registry's message lists the tasks
+        learner = build(TrainConfig(task=args.source))
+    out = Path(args.out or f"{learner.task.name}-iter{learner.iteration}.rrd")
+    recording = Recording(out, learner.task)
+    traj = evaluate(learner, args.episodes, seed=args.seed)
+    recording.add_trajectories(traj, learner.iteration)
+    recording.metrics = [m for m in metrics if m.get("iteration", 0) <= learner.iteration]
+    recording.write()
+    cost = traj.episode_cost
+    print(f"recorded {args.episodes} episodes of {learner.task.name} (iteration "
+          f"{learner.iteration}, episode cost {float(cost.mean()):.3f} +- "
+          f"{float(cost.std(unbiased=False)):.3f}) into {out} ({out.stat().st_size:,} bytes)")
+    return 0
+
+
+def cmd_replay(args) -> int:
+    from viz import screenshot as shot
+
+    if args.screenshot is None:
+        for flag in ("step", "iteration"):
+            if getattr(args, flag) is not None:
+                raise ConfigError(f"--{flag} only applies with --screenshot")
+        return shot.open_viewer(args.file)
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        if w < 64 or h < 64:
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"--size {args.size!r} is invalid: give WxH, e.g. 1280x720") from None
+    out = shot.screenshot(args.file, args.screenshot, step=args.step, show=args.show,
+                          iteration=args.iteration, episode=args.episode, size=(w, h))
+    print(f"screenshot: {out}")
     return 0
 
 
 def cmd_tasks(args) -> int:
     from mjrl import registry
 
-    rows = [("name", "source", "obs", "act", "horizon", "dt", "benchmark")]
+    if args.task_file:
+        registry.load_task_file(args.task_file)
+    rows = [("name", "source", "obs", "act", "horizon", "dt", "mirrors")]
     for entry in registry.entries():
         try:
-            info = entry.cls().info()
+            info = registry.make(entry.name).info()
             rows.append((entry.name, entry.source, str(info["obs_dim"]), str(info["act_dim"]),
-                         str(info["horizon"]), f"{info['dt']:g}", info["benchmark"] or "-"))
+                         str(info["horizon"]), f"{info['dt']:g}", info["benchmark"] or "no"))
         except Exception as exc:  # a broken task must not break the listing
             rows.append((entry.name, entry.source, "?", "?", "?", "?",
                          f"BROKEN: {' '.join(str(exc).split())}"))
@@ -150,7 +311,8 @@ def cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"train": cmd_train, "eval": cmd_eval, "tasks": cmd_tasks, "bench": cmd_bench}
+    commands = {"train": cmd_train, "eval": cmd_eval, "record": cmd_record,
+                "replay": cmd_replay, "tasks": cmd_tasks, "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
     try:
@@ -158,6 +320,9 @@ def main(argv: list[str] | None = None) -> int:
     except MjrlError as exc:
         print(f"mjrl: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except TrainingInterrupted as exc:
+        print(f"mjrl: {exc.message}", file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:
         print("mjrl: interrupted", file=sys.stderr)
         return 130

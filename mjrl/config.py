@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -28,32 +30,64 @@ class TrainConfig:
     """Everything a training run depends on. Saved as ``config.toml`` in the run."""
 
     task: str = _f("cartpole-swingup", "task name (see `mjrl tasks`)")
+    task_file: str = _f("", "Python file defining the task (a mjrl.Task subclass); "
+                        "'' = built-in or installed plugin tasks only")
+    task_options: list = _f([], "task options as key=value, e.g. obs=positions, obs_noise=0.05, "
+                            "actuator_failure=0.5, process_noise=0.1, randomize.mass=0.2",
+                            item=str)
     iterations: int = _f(150, "number of policy-gradient iterations")
     batch_episodes: int = _f(64, "episodes N sampled per iteration")
     horizon: int = _f(0, "control steps H per episode; 0 = the task's horizon")
     discount: float = _f(-1.0, "discount gamma in [0, 1]; -1 = the task's discount")
     seed: int = _f(0, "seed of every random number in the run")
-    lr: float = _f(3e-3, "policy learning rate eta (Adam)")
-    hidden: list = _f([64, 64], "policy hidden layer sizes", item=int)
+    lr: float = _f(3e-3, "policy learning rate eta")
+    optimizer: str = _f("adam", "policy update rule: adam, or sgd (theta <- theta - eta g)",
+                        choices=("adam", "sgd"))
+    policy: str = _f("mlp", "policy class: mlp, linear, time-varying, open-loop, gru or lstm",
+                     choices=("mlp", "linear", "time-varying", "open-loop", "gru", "lstm"))
+    hidden: list = _f([64, 64], "policy hidden layer sizes (mlp, time-varying)", item=int)
     activation: str = _f("tanh", "policy activation: tanh, relu or elu",
                          choices=("tanh", "relu", "elu"))
+    rnn_size: int = _f(64, "recurrent state size of the gru and lstm policies")
     init_log_std: float = _f(-0.5, "initial log standard deviation of the policy")
+    min_log_std: float = _f(-5.0, "lower bound of the policy's log standard deviation")
+    max_log_std: float = _f(2.0, "upper bound of the policy's log standard deviation")
+    state_dependent_std: bool = _f(False, "log std from a linear head on the policy's last "
+                                   "hidden layer instead of a free vector (not open-loop)")
+    estimator: str = _f("advantage", "gradient form: total (c(tau) x all scores), cost-to-go, "
+                        "or advantage (cost-to-go minus baseline); see docs/estimators.md",
+                        choices=("total", "cost-to-go", "advantage"))
+    discount_from: str = _f("step", "discount gamma^(j-h) from the current step (heuristic) "
+                            "or gamma^(j-1) from the start (exact discounted objective)",
+                            choices=("step", "start"))
+    baseline: str = _f("mlp", "baseline of the advantage estimator: none, time-mean, linear "
+                       "or mlp", choices=("none", "time-mean", "linear", "mlp"))
+    gae_lambda: float = _f(1.0, "GAE lambda in [0, 1] for the advantage; 1 = cost-to-go "
+                           "minus baseline")
+    baseline_reg: float = _f(1e-5, "ridge regularization of the linear baseline")
     normalize_obs: bool = _f(True, "normalize observations with running statistics")
-    normalize_advantages: bool = _f(True, "standardize advantages in each batch")
+    normalize_advantages: bool = _f(True, "standardize advantages in each batch "
+                                   "(estimator advantage only)")
     max_grad_norm: float = _f(0.0, "clip the policy gradient norm to this; 0 = no clipping")
     baseline_hidden: list = _f([64, 64], "value baseline hidden layer sizes", item=int)
     baseline_lr: float = _f(1e-3, "value baseline learning rate (Adam)")
     baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
     threads: int = _f(0, "simulator threads; 0 = the cores available")
     eval_episodes: int = _f(10, "episodes of the deterministic policy evaluated at the end")
-    record_episodes: int = _f(3, "final-policy episodes recorded into episodes.rrd")
+    record_episodes: int = _f(3, "evaluation episodes per recording into episodes.rrd; 0 = none")
+    record_every: int = _f(0, "record episodes every this many iterations; 0 = final policy only")
     checkpoint_every: int = _f(10, "write checkpoint.pt every this many iterations")
+    max_skipped_updates: int = _f(5, "stop after this many consecutive updates skipped for a "
+                                  "non-finite loss or gradient")
 
     def validate(self) -> TrainConfig:
         def need(ok: bool, key: str, what: str):
             if not ok:
                 raise ConfigError(f"{key} = {getattr(self, key)!r} is invalid: {what}")
 
+        for f in fields(self):
+            if isinstance(getattr(self, f.name), float):
+                need(math.isfinite(getattr(self, f.name)), f.name, "it must be a finite number")
         need(self.iterations >= 1, "iterations", "it must be at least 1")
         need(self.batch_episodes >= 1, "batch_episodes", "it must be at least 1")
         need(self.horizon >= 0, "horizon", "it must be at least 1 (or 0 for the task's)")
@@ -65,11 +99,25 @@ class TrainConfig:
         need(all(h >= 1 for h in self.hidden), "hidden", "layer sizes must be positive")
         need(all(h >= 1 for h in self.baseline_hidden), "baseline_hidden",
              "layer sizes must be positive")
+        need(0.0 <= self.gae_lambda <= 1.0, "gae_lambda", "it must lie in [0, 1]")
+        need(self.gae_lambda == 1.0 or self.estimator == "advantage", "gae_lambda",
+             "GAE applies to --estimator advantage only; set gae_lambda = 1 or use it")
+        need(self.min_log_std < self.max_log_std, "min_log_std",
+             "it must be below max_log_std")
+        need(self.rnn_size >= 1, "rnn_size", "it must be at least 1")
+        need(self.baseline_reg >= 0, "baseline_reg", "it must be 0 or more")
+        need(not (self.policy == "open-loop" and self.state_dependent_std),
+             "state_dependent_std", "an open-loop policy has no state; set it false")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
         need(self.eval_episodes >= 1, "eval_episodes", "it must be at least 1")
         need(self.record_episodes >= 0, "record_episodes", "it must be 0 or more")
+        need(self.record_every >= 0, "record_every", "it must be 0 (final policy only) or more")
         need(self.checkpoint_every >= 1, "checkpoint_every", "it must be at least 1")
+        need(self.max_skipped_updates >= 1, "max_skipped_updates", "it must be at least 1")
+        need(self.seed >= 0, "seed", "it must be 0 or more")
+        need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
+             "give a task name as `mjrl tasks` lists it")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -108,16 +156,28 @@ def coerce(f: dataclasses.Field, value: Any, origin: str = "config") -> Any:
             item = f.metadata.get("item", int)
             if isinstance(value, str):
                 value = [v for v in value.replace(",", " ").split() if v]
-            return [item(v) for v in value]
-        if kind is int and isinstance(value, float) and not value.is_integer():
-            raise ValueError
-        if kind in (int, float) and isinstance(value, bool):
-            raise ValueError
-        return kind(value)
-    except (TypeError, ValueError):
+            if not isinstance(value, (list, tuple)):
+                raise TypeError
+            return [_scalar(item, v) for v in value]
+        return _scalar(kind, value)
+    except (TypeError, ValueError, OverflowError):
+        example = _toml_value(f.default_factory() if kind is list else f.default)
         raise ConfigError(
-            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}"
+            f"{origin}: {f.name} = {value!r} is not a valid {kind.__name__}; "
+            f"give one like {f.name} = {example}"
         ) from None
+
+
+def _scalar(kind: type, value: Any) -> Any:
+    if kind in (int, float) and isinstance(value, bool):
+        raise ValueError
+    if kind is int and isinstance(value, float) and not value.is_integer():
+        raise ValueError
+    if kind in (int, float) and not isinstance(value, (int, float, str)):
+        raise TypeError
+    if kind is str and not isinstance(value, str):
+        raise TypeError
+    return kind(value)
 
 
 def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
@@ -151,8 +211,8 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # JSON's escapes are TOML's; TOML also forbids a raw DEL
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")

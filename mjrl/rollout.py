@@ -83,7 +83,10 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
     thread meanwhile, so it does not fight the simulator's threads.
 
     Args:
-        policy: a module with ``act(obs, generator, deterministic)``.
+        policy: a module with ``act(obs, generator, deterministic)``; a policy with
+            ``sequential = True`` (time-varying, open-loop, recurrent) is driven by
+            ``step(obs, h, memory, ...)`` instead, its memory starting from
+            ``initial_memory(N)`` at the episode start.
         sim: the batch simulator; it is reset from ``rng``.
         normalizer: maps raw observations to the policy's inputs (not updated here).
         rng: numpy generator for the initial states.
@@ -118,6 +121,8 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
     terminated = np.zeros(N, dtype=bool)
     normalize = _normalizer_fn(normalizer)
 
+    sequential = getattr(policy, "sequential", False)
+    memory = policy.initial_memory(N) if sequential else None
     state = sim.reset(rng)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
@@ -126,8 +131,12 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
         time[h] = state.time
         raw_obs[h] = o
         obs[h] = normalize(o)
-        a = policy.act(torch.from_numpy(obs[h]), generator=generator,
-                       deterministic=deterministic)
+        obs_h = torch.from_numpy(obs[h])
+        if sequential:
+            a, memory = policy.step(obs_h, h, memory, generator=generator,
+                                    deterministic=deterministic)
+        else:
+            a = policy.act(obs_h, generator=generator, deterministic=deterministic)
         a_np = a.numpy()
         act[h] = a_np
         a_np = a_np.astype(np.float64)

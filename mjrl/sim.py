@@ -30,6 +30,11 @@ frozen at the last good value so it never poisons the rest of the batch.
 
 Per-episode models (domain randomization): ``BatchSim(task, n, models=[...])``
 with N models compiled from the same MJCF (same sizes, different parameters).
+When the task's physical parameters are randomized per episode (task option
+``randomize``), the reset `State` carries one model per episode instead, which
+takes precedence. The task hooks ``applied_control`` (actuator failure) and
+``applied_force`` (process noise, ``qfrc_applied`` for every substep) are
+called once per control step.
 """
 
 from __future__ import annotations
@@ -44,6 +49,8 @@ from mjrl.errors import ConfigError
 from mjrl.task import State, Task, sensor_slices
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
+QFRC_SPEC = int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
 ENGINES = ("rollout", "batch")
 # MuJoCo warnings that mean the physics of an episode diverged.
 DIVERGENCE_WARNINGS = (
@@ -124,7 +131,9 @@ class BatchSim:
         self.chunk_size = int(chunk_size or default_chunk_size(self.n, self.nthread))
         self.engine = engine
         m = self.model
-        self._models = self._check_models(models)
+        self._models = self._default_models = self._check_models(models)
+        self._ctor_models = None if models is None else self._models
+        self._episode_models = self._ctor_models
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         self.layout = state_layout(m)
         self.sensor_slices = sensor_slices(m)
@@ -154,8 +163,7 @@ class BatchSim:
                                   f"mujoco {mujoco.__version__} is installed: upgrade it or "
                                   "use engine='rollout'") from None
             self._batch = batch.Batch(m, self.n, nthread=self.nthread)
-            if models is not None:
-                self._batch.set_models(self._models)
+            self._batch_models = None
             self._views = {k: self._batch.bind(k) for k in ("time", "qpos", "qvel", "act", "ctrl")}
             if m.nsensordata:
                 self._views["sensordata"] = self._batch.bind("sensordata")
@@ -197,10 +205,14 @@ class BatchSim:
             x[:, lay["act"]] = state.act
         self._x[:] = x
         self._sensordata[:] = np.asarray(state.sensordata, dtype=np.float64)
+        self._set_episode_models(state)
         # MuJoCo would reset a non-finite or huge initial state and step on.
         self.diverged[:] = ~(np.isfinite(x).all(1) & (np.abs(x) < MAX_VALUE).all(1))
         self.step_index = state.step
         if self._batch is not None:
+            if self._batch_models is not self._models:
+                self._batch.set_models(self._models)
+                self._batch_models = self._models
             self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)  # zero warm start, warnings
             self._load_batch(~self.diverged)
         return self.state()
@@ -228,6 +240,7 @@ class BatchSim:
             time=self._time.copy(),
             step=self.step_index,
             sensor_slices=self.sensor_slices,
+            models=self._episode_models,
         )
 
     def step(self, action: np.ndarray) -> State:
@@ -261,9 +274,9 @@ class BatchSim:
         return self.state()
 
     def _advance_rollout(self, action: np.ndarray):
-        self._control[:] = action[:, None, :]
+        control, control_spec = self._control_input(action)
         self._pool.rollout(
-            self._models, self._datas, self._x, self._control,
+            self._models, self._datas, self._x, control, control_spec=control_spec,
             skip_checks=True, nstep=self.task.frame_skip,
             state=self._state_out, sensordata=self._sensor_out,
             chunk_size=self.chunk_size,
@@ -272,11 +285,16 @@ class BatchSim:
 
     def _advance_batch(self, action: np.ndarray):
         b, v, lay, x = self._batch, self._views, self.layout, self._new_x
-        v["ctrl"][:] = action
+        v["ctrl"][:] = self.task.applied_control(action)
+        force = self.task.applied_force(self.n, self.task.frame_skip)
         before = b.warning[:, self._warn_idx, 1].copy()
         failed = np.zeros(self.n, dtype=bool)
         try:
-            b.step(nstep=self.task.frame_skip)
+            if force is None:
+                b.step(nstep=self.task.frame_skip)
+            else:  # per-substep qfrc_applied; ctrl stays as written into the rows
+                b.rollout(self.task.frame_skip, np.asarray(force, dtype=np.float64),
+                          control_spec=QFRC_SPEC, record=())
         except mujoco.batch.SimulationError as exc:  # those episodes kept their state
             failed[exc.ids] = True
         warned = (b.warning[:, self._warn_idx, 1] != before).any(axis=1) | failed
@@ -287,3 +305,28 @@ class BatchSim:
             x[:, lay["act"]] = v["act"]
         sensor = v.get("sensordata", self._sensordata)
         return x, sensor, warned
+
+    # --- task hooks (mjrl.task / mjrl.task_options) -----------------------------
+    # Per-episode models (State.models, from the `randomize` option), the
+    # control the actuators actually receive (Task.applied_control: actuator
+    # failure) and generalized forces per physics substep (Task.applied_force:
+    # process noise, passed to mujoco.rollout as mjSTATE_QFRC_APPLIED controls).
+
+    def _set_episode_models(self, state: State) -> None:
+        models = getattr(state, "models", None)
+        if models is not None and len(models) != self.n:
+            raise ValueError(f"state has {len(models)} models for {self.n} episodes")
+        self._episode_models = self._ctor_models if models is None else list(models)
+        self._models = self._default_models if models is None else self._episode_models
+
+    def _control_input(self, action: np.ndarray) -> tuple[np.ndarray, int]:
+        u = np.asarray(self.task.applied_control(action), dtype=np.float64)
+        force = self.task.applied_force(self.n, self.task.frame_skip)
+        if force is None:
+            self._control[:] = u[:, None, :]
+            return self._control, CONTROL_SPEC
+        fs = self.task.frame_skip
+        control = np.empty((self.n, fs, self.model.nu + self.model.nv))
+        control[:, :, : self.model.nu] = u[:, None, :]
+        control[:, :, self.model.nu:] = force
+        return control, CONTROL_SPEC | QFRC_SPEC

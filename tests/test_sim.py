@@ -1,10 +1,10 @@
+import inspect
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
-import tasks.pendulum
 from mjrl import registry
 from mjrl.errors import ConfigError
 from mjrl.sim import BatchSim
@@ -55,7 +55,7 @@ def test_reset_is_seeded():
 def _pendulum_models(task, n):
     models = []
     for i in range(n):
-        m = mujoco.MjModel.from_xml_path(str(Path(tasks.pendulum.__file__).parent / task.xml))
+        m = mujoco.MjModel.from_xml_path(str(Path(inspect.getfile(type(task))).parent / task.xml))
         m.body_mass[1:] *= 1.0 + 0.5 * i  # per-episode masses
         models.append(m)
     return models

@@ -26,6 +26,7 @@ from mjrl.errors import (
     TrainingError,
     UnknownTaskError,
 )
+from mjrl.seeding import EpisodeSeeds
 from mjrl.train import Callback, _postfix, load_learner, resume, train
 from tasks.pendulum import PendulumSwingup
 
@@ -72,14 +73,16 @@ PENDULUM_XML = str(Path(tasks.pendulum.__file__).with_name("pendulum.xml"))
 
 
 class DivergingPendulum(PendulumSwingup):
-    """Every 4th episode starts with a velocity beyond MuJoCo's limit (1e10)."""
+    """Episodes starting at theta > 0 (about half) get a velocity beyond
+    MuJoCo's limit (1e10). Decided per episode: training draws each episode's
+    start on its own (mjrl.seeding), so a batch position like [::4] is not seen."""
 
     name = "test-diverging-pendulum"
     xml = PENDULUM_XML
 
     def initial_state(self, rng, n):
         qpos, qvel = super().initial_state(rng, n)
-        qvel[::4] = 1e12
+        qvel[qpos[:, 0] > 0.0] = 1e12
         return qpos, qvel
 
 
@@ -358,13 +361,17 @@ def test_disk_full_while_writing_metrics(tmp_path):
 def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys):
     cfg = tiny(task=DivergingPendulum.name, iterations=3, batch_episodes=8)
     result = train(cfg, tmp_path / "run", progress=True)
-    assert [m["diverged"] for m in result.metrics] == [2, 2, 2]  # episodes 0 and 4 of 8
+    task = result.learner.task
+    expected = [int((EpisodeSeeds(cfg.seed, i, 0, 8).initial_states(task).qvel > 1e11).sum())
+                for i in range(3)]
+    assert all(k >= 1 for k in expected) and sum(expected) < 24
+    assert [m["diverged"] for m in result.metrics] == expected
     assert not any(m["skipped_update"] for m in result.metrics)
     assert all(math.isfinite(m["loss"]) and math.isfinite(m["cost_mean"])
                for m in result.metrics)
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(x)["diverged"] for x in lines] == [2, 2, 2]
-    assert "diverged 2" in capsys.readouterr().err  # the progress bar shows the count
+    assert [json.loads(x)["diverged"] for x in lines] == expected
+    assert f"diverged {expected[-1]}" in capsys.readouterr().err  # the progress bar shows it
     assert all(torch.isfinite(p).all() for p in result.learner.policy.parameters())
 
 

@@ -139,12 +139,13 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
         raw_obs[h] = o
         obs[h] = normalize(o)
         obs_h = torch.from_numpy(obs[h])
-        eps = None if noise is None else noise[h]
+        # noise= only when given, so policies without that keyword still sample
+        eps = {} if noise is None else {"noise": noise[h]}
         if sequential:
             a, memory = policy.step(obs_h, h, memory, generator=generator,
-                                    deterministic=deterministic, noise=eps)
+                                    deterministic=deterministic, **eps)
         else:
-            a = policy.act(obs_h, generator=generator, deterministic=deterministic, noise=eps)
+            a = policy.act(obs_h, generator=generator, deterministic=deterministic, **eps)
         a_np = a.numpy()
         act[h] = a_np
         a_np = a_np.astype(np.float64)

@@ -57,15 +57,16 @@ def register_gym_envs() -> list[str]:
     (``mjrl.register``) to make them available to ``gymnasium.make`` too. The
     task itself is built only when the environment is made.
     """
-    ids = []
-    for entry in registry.entries():
-        env_id = gym_id(entry.name)
-        if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point="mjrl.envs:GymEnv",
-                               kwargs={"task": entry.name},
-                               max_episode_steps=entry.cls.horizon)
-        ids.append(env_id)
-    return ids
+    return [register_gym_env(entry.cls) for entry in registry.entries()]
+
+
+def register_gym_env(cls) -> str:
+    """Register one Task subclass with gymnasium as ``mjrl/<name>-v0`` (idempotent)."""
+    env_id = gym_id(cls.name)
+    if env_id not in gymnasium.registry:
+        gymnasium.register(env_id, entry_point="mjrl.envs:GymEnv", kwargs={"task": cls.name},
+                           max_episode_steps=cls.horizon)
+    return env_id
 
 
 def _as_task(task: str | Task) -> Task:

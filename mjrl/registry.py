@@ -71,7 +71,17 @@ def register(cls: type[Task], source: str = "user") -> type[Task]:
             "rename the task"
         )
     _registry[cls.name] = TaskEntry(cls.name, cls, source)
+    for fn in _register_hooks:
+        fn(cls)
     return cls
+
+
+_register_hooks: list[Callable[[type[Task]], object]] = []
+
+
+def on_register(fn: Callable[[type[Task]], object]) -> None:
+    """Call ``fn(cls)`` for every task class registered from now on (e.g. gymnasium ids)."""
+    _register_hooks.append(fn)
 
 
 def register_prefix(prefix: str, factory: Callable[[str], Task]) -> None:

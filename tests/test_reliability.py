@@ -108,8 +108,11 @@ class ResizablePendulum(PendulumSwingup):
         return np.concatenate([obs, np.zeros((state.n, type(self).extra))], axis=1)
 
 
-for _cls in (DivergingPendulum, NaNObservationPendulum, ResizablePendulum):
-    registry.register(_cls, source="test")
+@pytest.fixture(autouse=True)
+def _test_tasks():
+    # Per test, not at import: other tests reset the registry (registry.reset()).
+    for cls in (DivergingPendulum, NaNObservationPendulum, ResizablePendulum):
+        registry.register(cls, source="test")
 
 
 # --- bad input: tasks, options, values, TOML, keys ----------------------------------

@@ -25,6 +25,8 @@ def geom_bounds(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np
     excluded) over the configurations ``qpos [T, nq]``, from each geom's bounding sphere."""
     geoms = [g for g in range(model.ngeom)
              if is_visible(model, g) and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+    if not geoms:
+        return np.full(3, -1.0), np.full(3, 1.0)
     data = mujoco.MjData(model)
     low, high = np.full(3, np.inf), np.full(3, -np.inf)
     for q in qpos:
@@ -33,8 +35,6 @@ def geom_bounds(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np
         r = model.geom_rbound[geoms][:, None]
         low = np.minimum(low, (data.geom_xpos[geoms] - r).min(0))
         high = np.maximum(high, (data.geom_xpos[geoms] + r).max(0))
-    if not geoms:
-        return np.full(3, -1.0), np.full(3, 1.0)
     return low, high
 
 

@@ -180,3 +180,20 @@ def test_sampler_normalizes_exactly_like_the_normalizer():
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, norm(o).numpy())
     assert torch.equal(torch.from_numpy(got), norm(torch.from_numpy(o)))
+
+
+def test_engines_agree_under_task_options():
+    # randomized models (State.models), actuator failure and process noise (qfrc_applied)
+    import mjrl
+
+    task = mjrl.with_options(registry.make("cartpole-swingup"), process_noise=0.5,
+                             actuator_failure=0.3, randomize={"mass": 0.2})
+    out = {}
+    for engine in ("rollout", "batch"):
+        sim = BatchSim(task, 4, nthread=2, engine=engine)
+        s = sim.reset(np.random.default_rng(1))
+        assert len(s.models) == 4
+        for _ in range(5):
+            s = sim.step(np.full((4, 1), 0.5))
+        out[engine] = s.qpos
+    np.testing.assert_allclose(out["rollout"], out["batch"], atol=1e-12)

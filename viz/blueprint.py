@@ -25,7 +25,7 @@ def geom_bounds(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np
     excluded) over the configurations ``qpos [T, nq]``, from each geom's bounding sphere."""
     geoms = [g for g in range(model.ngeom)
              if is_visible(model, g) and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
-    if not geoms:  # before the loop: an empty selection has no min/max
+    if not geoms:
         return np.full(3, -1.0), np.full(3, 1.0)
     data = mujoco.MjData(model)
     low, high = np.full(3, np.inf), np.full(3, -np.inf)

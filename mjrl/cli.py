@@ -11,7 +11,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from mjrl.config import TrainConfig, coerce, load_toml
+from mjrl.config import TrainConfig, coerce, for_task, read_toml
 from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted
 
 
@@ -61,7 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="train a policy (default task: cartpole-swingup)",
                        description="Train a Gaussian MLP policy with REINFORCE and a learned "
                        "value baseline. Writes config.toml, metrics.jsonl, checkpoint.pt and "
-                       "episodes.rrd into the run directory.")
+                       "episodes.rrd into the run directory. Option values come from, lowest "
+                       "to highest: the defaults shown below, the task's tuned defaults "
+                       "(tasks/<task>.toml, when it has one), the --config file, the flags; "
+                       "the run's config.toml records the values used.")
     t.add_argument("task_name", nargs="?", metavar="TASK", help="task to train (see `mjrl tasks`)")
     t.add_argument("--config", help="TOML file of training options ([train] table)")
     t.add_argument("--out", help="run directory (default: runs/<task>-<timestamp>)")
@@ -107,10 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     ts = sub.add_parser("tasks", help="list the available tasks")
     ts.add_argument("--task-file", help="also list the tasks defined in this Python file")
 
-    b = sub.add_parser("bench", help="run a benchmark from bench/ (throughput)",
+    b = sub.add_parser("bench", help="run a benchmark from bench/ (throughput, learning)",
                        description="Run a benchmark script from the checkout's bench/ folder; "
                        "its own options follow the name (e.g. `mjrl bench throughput --help`).")
-    b.add_argument("name", choices=["throughput"], help="which benchmark")
+    b.add_argument("name", choices=["throughput", "learning"], help="which benchmark")
     b.add_argument("bench_args", nargs=argparse.REMAINDER, help="options for the benchmark")
     return p
 
@@ -122,7 +125,8 @@ def _given_overrides(args: argparse.Namespace) -> dict:
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    cfg = load_toml(args.config) if args.config else TrainConfig()
+    """Precedence: TrainConfig defaults < tasks/<task>.toml < --config file < flags."""
+    data = read_toml(args.config) if args.config else {}
     overrides = _given_overrides(args)
     if args.task_name:
         if args.task is not None and args.task != args.task_name:
@@ -130,6 +134,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         overrides["task"] = args.task_name
     if getattr(args, "task_option", None):
         overrides["task_options"] = args.task_option
+    task = str(overrides.get("task") or data.get("task") or TrainConfig().task)
+    cfg = for_task(task)
+    if args.config:
+        cfg = cfg.with_overrides(data, origin=str(args.config))
     cfg = cfg.with_overrides(overrides, origin="command line")
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})

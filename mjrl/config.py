@@ -182,6 +182,11 @@ def _scalar(kind: type, value: Any) -> Any:
 
 def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
     """Read a TOML file of TrainConfig keys (flat, or under a [train] table)."""
+    return (base or TrainConfig()).with_overrides(read_toml(path), origin=str(path))
+
+
+def read_toml(path: str | Path) -> dict:
+    """The keys a TOML config file sets (flat, or under a [train] table), unvalidated."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -193,7 +198,41 @@ def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     if isinstance(data.get("train"), dict):
         data = data["train"]
-    return (base or TrainConfig()).with_overrides(data, origin=str(path))
+    return data
+
+
+# Per-task tuned defaults ship as tasks/<task>.toml (see tasks/*.toml and docs/results/).
+TASK_DEFAULTS_DIR = Path(__file__).resolve().parent.parent / "tasks"
+
+
+def task_defaults_path(task: str) -> Path | None:
+    """The tuned-defaults file of ``task`` (``tasks/<task>.toml``), or None if it has none."""
+    if not task or "/" in task or "\\" in task or task.startswith("."):
+        return None
+    path = TASK_DEFAULTS_DIR / f"{task}.toml"
+    return path if path.is_file() else None
+
+
+def task_defaults(task: str) -> dict:
+    """The keys ``task``'s tuned-defaults file sets ({} when it has none)."""
+    path = task_defaults_path(task)
+    if path is None:
+        return {}
+    data = read_toml(path)
+    if "task" in data:
+        raise ConfigError(f"{path}: a task's tuned defaults must not set 'task'; remove it")
+    return data
+
+
+def for_task(task: str, **overrides: Any) -> TrainConfig:
+    """``TrainConfig`` for ``task`` with its tuned defaults applied, then ``overrides``.
+
+    Precedence: the dataclass defaults < ``tasks/<task>.toml`` < ``overrides``.
+    (``TrainConfig(task=...)`` alone does not read the tuned defaults.)
+    """
+    path = task_defaults_path(task)
+    cfg = TrainConfig(task=task).with_overrides(task_defaults(task), origin=str(path))
+    return cfg.with_overrides(overrides, origin="overrides")
 
 
 def to_toml(cfg: TrainConfig) -> str:

@@ -1,0 +1,241 @@
+"""Learning quality: train tasks for a budget over seeds; a results table and curves.
+
+For every task and seed, trains with the task's tuned defaults (``tasks/<task>.toml``,
+as ``mjrl train <task>`` does), the iteration count set from the env-step budget
+(``ceil(env_steps / (batch_episodes x horizon))``; episodes that terminate early
+make a run use fewer steps). Before training and at ``--curve-points`` evenly spaced
+iterations the deterministic policy (mean action) is evaluated on ``--eval-episodes``
+fixed initial states (seed 12345, as ``mjrl eval``); the last evaluation is the
+final score. Evaluation draws from its own generators, so it does not change the run.
+
+Writes into ``--out`` (default docs/results/):
+
+* ``learning.md``: per task the env steps, wall-clock, the initial and final
+  deterministic episode cost (mean +- std over seeds), final / initial, the
+  mirrored benchmark's score (dm_control: ``length - cost``, gymnasium: ``-cost``)
+  and the published anchor, plus the exact command that reproduces the table;
+* ``learning-<task>.png``: the score (mirrors) or episode cost vs env steps, one
+  line per seed plus their mean;
+* ``learning.json``: every curve point, for re-plotting;
+* with ``--screenshots``, ``screenshot-<task>.png``: the 3D view of seed 0's final
+  policy at ``--screenshot-step`` (needs a Vulkan adapter, see ``mjrl replay``).
+
+    python bench/learning.py --tasks pendulum-swingup --env-steps 200000 --seeds 0,1,2
+    mjrl bench learning --tasks reacher,point-mass-reach --env-steps 100000,50000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+# Published results the issue measures against (score = the benchmark's episode return).
+ANCHORS = {
+    "half-cheetah": "Spinning Up VPG 3M: ~630; SB3-zoo A2C 1M: 3041 (target >= 1500 at 3M)",
+    "hopper": "Spinning Up VPG 3M: ~815; SB3-zoo A2C 1M: 733 (target >= 1500 at 3M)",
+    "walker2d": "Spinning Up VPG 3M: ~470; SB3-zoo A2C 1M: 582 (target >= 1000 at 3M)",
+    "swimmer": "Spinning Up VPG 3M: ~52; SB3-zoo A2C 1M: 201 (target >= 100 at 3M)",
+    "dmc-cartpole-swingup": "CleanRL PPO 8M: 641 (target >= 700 within 2M)",
+    "dmc-pendulum-swingup": "none (report what it reaches)",
+}
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        values = [int(float(v)) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise SystemExit(f"learning: {what} {text!r} is invalid: give integers like 1,2") from None
+    if not values or min(values) < 0:
+        raise SystemExit(f"learning: {what} {text!r} is invalid: give integers >= 0")
+    return values
+
+
+def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: bool) -> dict:
+    """Train one seed; returns its curve ``[(env_steps, cost_mean, cost_std, score)]``."""
+    from mjrl.config import for_task
+    from mjrl.train import Callback, build, evaluate, train
+
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
+                   record_episodes=1 if record else 0, threads=args.threads, **overrides)
+    horizon = cfg.horizon or build(cfg).task.horizon
+    iterations = max(1, math.ceil(env_steps / (cfg.batch_episodes * horizon)))
+    cfg = cfg.with_overrides({"iterations": iterations}).validate()
+    every = max(1, iterations // max(1, args.curve_points))
+    curve = []
+
+    def point(learner, steps):
+        traj = evaluate(learner, args.eval_episodes, threads=args.threads or None)
+        cost = traj.episode_cost.double().numpy()
+        score = learner.task.benchmark_score(cost, traj.mask.sum(0).numpy())
+        curve.append({"env_steps": int(steps), "iteration": learner.iteration,
+                      "cost_mean": float(cost.mean()), "cost_std": float(cost.std()),
+                      "score_mean": None if score is None else float(np.mean(score))})
+
+    class Curve(Callback):
+        def on_iteration(self, trainer, metrics):
+            it = trainer.learner.iteration
+            if it % every == 0 or it == iterations:
+                point(trainer.learner, trainer.env_steps)
+
+    point(build(cfg), 0)  # the same initial policy the run starts from (same seed)
+    t0 = time.perf_counter()
+    result = train(cfg, run_dir, overwrite=True, progress=False, callbacks=[Curve()])
+    wall = time.perf_counter() - t0
+    train_wall = result.metrics[-1]["wall_seconds"]
+    return {"task": task, "seed": seed, "config": cfg.__dict__, "curve": curve,
+            "env_steps": result.metrics[-1]["env_steps"], "train_seconds": train_wall,
+            "wall_seconds": wall, "benchmark": result.learner.task.benchmark,
+            "run_dir": str(run_dir)}
+
+
+def _pm(values) -> str:
+    a = np.asarray(values, dtype=float)
+    return f"{a.mean():.3g} +- {a.std():.2g}"
+
+
+def table(runs: dict[str, list[dict]], command: str) -> str:
+    lines = [
+        "# Learning results", "",
+        f"Reproduce with (from the repository root): `{command}`", "",
+        "Episode cost = the deterministic policy's (mean action) total cost per episode on "
+        "fixed initial states, mean +- std over seeds (each seed's value is its mean over "
+        "the evaluation episodes). Score = the mirrored benchmark's episode return. "
+        "Wall-clock = training seconds per seed (mean), evaluations excluded.", "",
+        "| task | env steps | wall-clock (s) | initial cost | final cost | final / initial "
+        "| score | published anchor |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task, rs in runs.items():
+        init = [r["curve"][0]["cost_mean"] for r in rs]
+        final = [r["curve"][-1]["cost_mean"] for r in rs]
+        frac = [f / i if i > 0 else math.nan for f, i in zip(final, init, strict=True)]
+        scores = [r["curve"][-1]["score_mean"] for r in rs]
+        score = _pm(scores) if None not in scores else "-"
+        steps = int(np.mean([r["env_steps"] for r in rs]))
+        wall = np.mean([r["train_seconds"] for r in rs])
+        fr = f"{np.mean(frac):.3f} (max {np.max(frac):.3f})" if rs[0]["benchmark"] is None \
+            else "-"
+        lines.append(f"| {task} | {steps:,} | {wall:.0f} | {_pm(init)} | {_pm(final)} | {fr} "
+                     f"| {score} | {ANCHORS.get(task, '-')} |")
+    seeds = sorted({r["seed"] for rs in runs.values() for r in rs})
+    lines += ["", f"Seeds: {', '.join(map(str, seeds))}. Curves: `learning-<task>.png`; "
+              "raw points: `learning.json`. The tuned defaults are in `tasks/<task>.toml`.", ""]
+    return "\n".join(lines)
+
+
+def plot(task: str, rs: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    key = "score_mean" if rs[0]["curve"][-1]["score_mean"] is not None else "cost_mean"
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    n = min(len(r["curve"]) for r in rs)
+    for r in rs:
+        c = r["curve"]
+        ax.plot([p["env_steps"] for p in c], [p[key] for p in c], lw=1, alpha=0.5,
+                label=f"seed {r['seed']}")
+    x = np.mean([[p["env_steps"] for p in r["curve"][:n]] for r in rs], axis=0)
+    y = np.mean([[p[key] for p in r["curve"][:n]] for r in rs], axis=0)
+    ax.plot(x, y, lw=2.5, color="black", label="mean")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(("benchmark score (" + rs[0]["benchmark"] + ")") if key == "score_mean"
+                  else "episode cost (deterministic policy)")
+    ax.set_title(task)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mjrl bench learning", description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", default="pendulum-swingup,cartpole-balance,cartpole-swingup,"
+                   "acrobot-swingup,point-mass-reach,reacher", help="comma-separated tasks "
+                   "(default: the six smooth-cost built-in tasks)")
+    p.add_argument("--env-steps", default="200000",
+                   help="env-step budget per run: one value, or one per task (comma-separated)")
+    p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default: 0,1,2)")
+    p.add_argument("--out", default="docs/results", help="output folder (default: docs/results)")
+    p.add_argument("--runs-dir", default="runs/bench-learning",
+                   help="where the run directories go (default: runs/bench-learning)")
+    p.add_argument("--eval-episodes", type=int, default=10,
+                   help="deterministic evaluation episodes per curve point (default: 10)")
+    p.add_argument("--curve-points", type=int, default=10,
+                   help="evaluations per run after the initial one (default: 10)")
+    p.add_argument("--threads", type=int, default=0, help="simulator threads; 0 = all cores")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config option for every run, repeatable (e.g. lr=0.01)")
+    p.add_argument("--screenshots", action="store_true",
+                   help="render screenshot-<task>.png of seed 0's final policy (needs Vulkan)")
+    p.add_argument("--screenshot-step", type=int, default=None,
+                   help="control step shown in the screenshots (default: the last)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> dict:
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(argv)
+    tasks = [t for t in args.tasks.split(",") if t]
+    budgets = _ints(args.env_steps, "--env-steps")
+    if len(budgets) not in (1, len(tasks)):
+        raise SystemExit(f"learning: --env-steps has {len(budgets)} values for {len(tasks)} "
+                         "tasks; give one value or one per task")
+    budgets = budgets * len(tasks) if len(budgets) == 1 else budgets
+    seeds = _ints(args.seeds, "--seeds")
+    for kv in args.set:
+        if "=" not in kv:
+            raise SystemExit(f"learning: --set {kv!r} is invalid: give KEY=VALUE")
+    from mjrl import registry
+
+    for task in tasks:
+        registry.make(task)  # an unknown task fails here, before anything runs
+    out, runs_dir = Path(args.out), Path(args.runs_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    # `mjrl bench learning ARGS` runs the same script with the same ARGS
+    command = " ".join(["python bench/learning.py", *map(shlex.quote, argv)])
+    runs: dict[str, list[dict]] = {}
+    t0 = time.perf_counter()
+    for task, budget in zip(tasks, budgets, strict=True):
+        runs[task] = []
+        for seed in seeds:
+            r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
+                        record=args.screenshots and seed == seeds[0])
+            c = r["curve"]
+            print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {r['train_seconds']:.0f} s, "
+                  f"cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}", flush=True)
+            runs[task].append(r)
+        plot(task, runs[task], out / f"learning-{task}.png")
+        if args.screenshots:
+            _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
+    text = table(runs, command)
+    text += f"Total wall-clock of the invocation: {time.perf_counter() - t0:.0f} s.\n"
+    (out / "learning.md").write_text(text)
+    (out / "learning.json").write_text(json.dumps({"command": command, "runs": runs}, indent=1))
+    print(text)
+    return runs
+
+
+def _screenshot(run: dict, path: Path, step: int | None) -> None:
+    from viz import screenshot as shot
+
+    try:
+        shot.screenshot(Path(run["run_dir"]) / "episodes.rrd", path, step=step, show="3d")
+        print(f"screenshot: {path}")
+    except Exception as exc:  # a missing Vulkan adapter must not lose the results
+        print(f"screenshot of {run['task']} failed: {' '.join(str(exc).split())}",
+              file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

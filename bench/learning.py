@@ -19,6 +19,8 @@ Writes into ``--out`` (default docs/results/):
 * ``learning.json``: every curve point, for re-plotting;
 * with ``--screenshots``, ``screenshot-<task>.png``: the 3D view of seed 0's final
   policy at ``--screenshot-step`` (needs a Vulkan adapter, see ``mjrl replay``).
+  Seed 0's run always records one episode of its final policy in
+  ``<runs-dir>/<task>-seed<seed>/episodes.rrd``, for ``mjrl replay``.
 
     python bench/learning.py --tasks pendulum-swingup --env-steps 200000 --seeds 0,1,2
     mjrl bench learning --tasks reacher,point-mass-reach --env-steps 100000,50000
@@ -210,7 +212,7 @@ def main(argv: list[str] | None = None) -> dict:
         runs[task] = []
         for seed in seeds:
             r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
-                        record=args.screenshots and seed == seeds[0])
+                        record=seed == seeds[0])
             c = r["curve"]
             print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {r['train_seconds']:.0f} s, "
                   f"cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}", flush=True)
@@ -218,10 +220,13 @@ def main(argv: list[str] | None = None) -> dict:
         plot(task, runs[task], out / f"learning-{task}.png")
         if args.screenshots:
             _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
-    text = table(runs, command)
-    text += f"Total wall-clock of the invocation: {time.perf_counter() - t0:.0f} s.\n"
-    (out / "learning.md").write_text(text)
-    (out / "learning.json").write_text(json.dumps({"command": command, "runs": runs}, indent=1))
+        done = len(runs) == len(tasks)  # the table is rewritten after each task
+        text = table(runs, command)
+        text += (f"Total wall-clock of the invocation: {time.perf_counter() - t0:.0f} s.\n"
+                 if done else f"Incomplete: {len(runs)} of {len(tasks)} tasks done so far.\n")
+        (out / "learning.md").write_text(text)
+        (out / "learning.json").write_text(json.dumps({"command": command, "runs": runs},
+                                                      indent=1))
     print(text)
     return runs
 

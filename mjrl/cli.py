@@ -11,7 +11,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from mjrl.config import TrainConfig, coerce, for_task, read_toml
+from mjrl.config import TrainConfig, coerce, fit_task_defaults, for_task, read_toml
 from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted
 
 
@@ -138,7 +138,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg = for_task(task)
     if args.config:
         cfg = cfg.with_overrides(data, origin=str(args.config))
-    cfg = cfg.with_overrides(overrides, origin="command line")
+    cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="command line"),
+                            {**data, **overrides})
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
         if args.task_file and not args.task_name and args.task is None and not args.config:

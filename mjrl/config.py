@@ -232,7 +232,18 @@ def for_task(task: str, **overrides: Any) -> TrainConfig:
     """
     path = task_defaults_path(task)
     cfg = TrainConfig(task=task).with_overrides(task_defaults(task), origin=str(path))
-    return cfg.with_overrides(overrides, origin="overrides")
+    return fit_task_defaults(cfg.with_overrides(overrides, origin="overrides"), overrides)
+
+
+def fit_task_defaults(cfg: TrainConfig, given: dict) -> TrainConfig:
+    """Drop tuned defaults that the options in ``given`` (set by the user) rule out.
+
+    A tuned GAE lambda applies to the advantage estimator only: with another
+    ``estimator`` given and no ``gae_lambda``, lambda returns to 1.
+    """
+    if "gae_lambda" not in given and cfg.estimator != "advantage":
+        cfg = dataclasses.replace(cfg, gae_lambda=1.0)
+    return cfg
 
 
 def to_toml(cfg: TrainConfig) -> str:

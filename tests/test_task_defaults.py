@@ -32,6 +32,10 @@ def test_precedence(defaults_dir, tmp_path):
     # another task's file does not leak; a task without a file gets the built-in defaults
     assert _cfg("reacher") == TrainConfig(task="reacher")
     assert for_task("pendulum-swingup", lr=0.1).lr == 0.1
+    # a tuned GAE lambda gives way to a non-advantage estimator the user chose
+    assert _cfg("pendulum-swingup", "--estimator", "total").gae_lambda == 1.0
+    with pytest.raises(ConfigError, match="gae_lambda"):
+        _cfg("pendulum-swingup", "--estimator", "total", "--gae-lambda", "0.9")
 
 
 def test_bad_defaults_file_names_it(defaults_dir):

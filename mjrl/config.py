@@ -11,6 +11,7 @@ import dataclasses
 import difflib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -207,10 +208,13 @@ TASK_DEFAULTS_DIR = Path(__file__).resolve().parent.parent / "tasks"
 
 def task_defaults_path(task: str) -> Path | None:
     """The tuned-defaults file of ``task`` (``tasks/<task>.toml``), or None if it has none."""
-    if not task or "/" in task or "\\" in task or task.startswith("."):
-        return None
+    if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", task or ""):
+        return None  # not a file name (a mistyped task fails later, naming the tasks)
     path = TASK_DEFAULTS_DIR / f"{task}.toml"
-    return path if path.is_file() else None
+    try:
+        return path if path.is_file() else None
+    except (OSError, ValueError):
+        return None
 
 
 def task_defaults(task: str) -> dict:

@@ -485,11 +485,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="1 repeat of 0.5 s, scaling over N = 8, 64, 256 only")
     p.add_argument("--json", help="write all rates and ratios to this JSON file")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="ray: training iterations, local vs Ray with 1 and T workers "
+                   "(bench/ray_throughput.py; uses --n, --threads, --repeats, --quick, --json)")
     return p
+
+
+def ray_main(args) -> int:
+    """``--backend ray``: the local-vs-Ray table of bench/ray_throughput.py."""
+    import runpy
+
+    script = Path(__file__).with_name("ray_throughput.py")
+    argv = ["--episodes", str(args.n), "--repeats", str(args.repeats)]
+    argv += ["--workers", str(args.threads)] if args.threads else []
+    argv += ["--quick"] if args.quick else []
+    argv += ["--json", args.json] if args.json else []
+    return runpy.run_path(str(script))["main"](argv)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.backend == "ray":
+        return ray_main(args)
     sys.stdout.reconfigure(line_buffering=True)  # tables appear as they are measured
     if args.quick:
         args.repeats, args.seconds, args.scaling_n = 1, 0.5, "8,64,256"

@@ -146,18 +146,21 @@ class GaussianPolicy(nn.Module):
 
     # -- acting --------------------------------------------------------------
     @staticmethod
-    def _sample(mean, log_std, generator, deterministic):
+    def _sample(mean, log_std, generator, deterministic, noise=None):
+        """a = mu + sigma eps; eps ~ N(0, I) is ``noise`` when given (per-episode
+        seeds, `mjrl.seeding`), else drawn from ``generator``."""
         if deterministic:
             return mean
-        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        if noise is None:
+            noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
         return mean + torch.exp(log_std) * noise
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
-            deterministic: bool = False) -> torch.Tensor:
+            deterministic: bool = False, noise: torch.Tensor | None = None) -> torch.Tensor:
         """Sample a ~ pi(. | o), or return mu(o) when ``deterministic`` (memoryless only)."""
         mean, log_std = self.distribution(obs)
-        return self._sample(mean, log_std, generator, deterministic)
+        return self._sample(mean, log_std, generator, deterministic, noise)
 
     def initial_memory(self, n: int):
         """The memory at the start of an episode (None for a memoryless policy)."""
@@ -165,9 +168,9 @@ class GaussianPolicy(nn.Module):
 
     @torch.no_grad()
     def step(self, obs: torch.Tensor, h: int, memory, generator: torch.Generator | None = None,
-             deterministic: bool = False):
+             deterministic: bool = False, noise: torch.Tensor | None = None):
         """One control step of a rollout: (a_h ``[N, act_dim]``, next memory)."""
-        return self.act(obs, generator, deterministic), memory
+        return self.act(obs, generator, deterministic, noise), memory
 
     # -- the analytic score --------------------------------------------------
     @torch.no_grad()
@@ -313,9 +316,9 @@ class TimeVaryingGaussian(GaussianMLP):
         return torch.cat([obs, time_features(steps, self.horizon).to(obs.dtype)], -1)
 
     @torch.no_grad()
-    def step(self, obs, h, memory, generator=None, deterministic=False):
+    def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
         mean, log_std = self.distribution(obs, torch.full(obs.shape[:-1], h, dtype=torch.long))
-        return self._sample(mean, log_std, generator, deterministic), memory
+        return self._sample(mean, log_std, generator, deterministic, noise), memory
 
 
 class OpenLoopGaussian(GaussianPolicy):
@@ -342,9 +345,9 @@ class OpenLoopGaussian(GaussianPolicy):
         return mean, self.log_std.expand(mean.shape)
 
     @torch.no_grad()
-    def step(self, obs, h, memory, generator=None, deterministic=False):
+    def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
         mean = self._rows(torch.full(obs.shape[:-1], h, dtype=torch.long))
-        return self._sample(mean, self.log_std, generator, deterministic), memory
+        return self._sample(mean, self.log_std, generator, deterministic, noise), memory
 
     def score(self, obs, action):
         """d log pi / d m_k = [h == k] (a - m_h) / sigma^2; d / d log sigma as usual."""
@@ -394,14 +397,14 @@ class RecurrentGaussian(GaussianPolicy):
         return z, obs
 
     @torch.no_grad()
-    def step(self, obs, h, memory, generator=None, deterministic=False):
+    def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
         z, memory = self.rnn(obs.unsqueeze(0), memory)
         z = z.squeeze(0)
         mean = self.mean_layer(z)
         log_std = self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
-        return self._sample(mean, log_std, generator, deterministic), memory
+        return self._sample(mean, log_std, generator, deterministic, noise), memory
 
-    def act(self, obs, generator=None, deterministic=False):
+    def act(self, obs, generator=None, deterministic=False, noise=None):
         raise TypeError("a recurrent policy acts through step(obs, h, memory), which carries "
                         "its memory; mjrl.rollout.sample does that")
 

@@ -73,9 +73,11 @@ def _checked(name: str, value, shape: tuple, what: str) -> np.ndarray:
     return arr
 
 
-def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Generator,
+def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
+           rng: np.random.Generator | None = None,
            generator: torch.Generator | None = None, deterministic: bool = False,
-           horizon: int | None = None, record_qpos: bool = True) -> Trajectories:
+           horizon: int | None = None, record_qpos: bool = True, start=None,
+           noise: torch.Tensor | None = None) -> Trajectories:
     """Roll out ``policy`` for ``horizon`` (default: the task's H) control steps.
 
     Per control step: one batched policy forward for all N episodes, then one
@@ -93,18 +95,23 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer, rng: np.random.Gene
         generator: torch generator for the action noise.
         record_qpos: keep ``qpos`` ``[H+1, N, nq]`` (float64) for recording;
             without it ``Trajectories.qpos`` is None.
+        start: initial `State` of the N episodes; given, ``rng`` is not used.
+        noise: the action noise eps ``[H, N, act_dim]`` (a = mu + sigma eps);
+            given, ``generator`` is not used. `mjrl.samplers.sample_seeded`
+            passes both, drawn per episode (`mjrl.seeding`).
     """
     torch_threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         with torch.no_grad():
             return _sample(policy, sim, normalizer, rng, generator, deterministic,
-                           horizon, record_qpos)
+                           horizon, record_qpos, start, noise)
     finally:
         torch.set_num_threads(torch_threads)
 
 
-def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, record_qpos):
+def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, record_qpos,
+            start=None, noise=None):
     task = sim.task
     H = horizon or task.horizon
     N = sim.n
@@ -123,7 +130,7 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
 
     sequential = getattr(policy, "sequential", False)
     memory = policy.initial_memory(N) if sequential else None
-    state = sim.reset(rng)
+    state = sim.reset(rng) if start is None else sim.set_state(start)
     o = _observe(task, state, N, obs_dim)
     for h in range(H):
         if record_qpos:
@@ -132,11 +139,13 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
         raw_obs[h] = o
         obs[h] = normalize(o)
         obs_h = torch.from_numpy(obs[h])
+        # noise= only when given, so policies without that keyword still sample
+        eps = {} if noise is None else {"noise": noise[h]}
         if sequential:
             a, memory = policy.step(obs_h, h, memory, generator=generator,
-                                    deterministic=deterministic)
+                                    deterministic=deterministic, **eps)
         else:
-            a = policy.act(obs_h, generator=generator, deterministic=deterministic)
+            a = policy.act(obs_h, generator=generator, deterministic=deterministic, **eps)
         a_np = a.numpy()
         act[h] = a_np
         a_np = a_np.astype(np.float64)

@@ -60,7 +60,9 @@ from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianPolicy, make_policy
 from mjrl.reinforce import make_optimizer, update
 from mjrl.rollout import sample
-from mjrl.sim import BatchSim, available_cores
+from mjrl.samplers import make_sampler
+from mjrl.seeding import EpisodeSeeds
+from mjrl.sim import available_cores
 
 
 @dataclass
@@ -195,12 +197,16 @@ def load_learner(path: str | Path) -> Learner:
     return learner
 
 
-def iteration_step(learner: Learner, sim: BatchSim) -> dict:
-    """One REINFORCE iteration; returns its metrics."""
+def iteration_step(learner: Learner, sampler) -> dict:
+    """One REINFORCE iteration; returns its metrics.
+
+    ``sampler`` is a `mjrl.samplers` sampler (local or Ray); episode e of this
+    iteration is seeded by (seed, iteration, e), whichever backend samples it.
+    """
     cfg = learner.config
     t0 = time.perf_counter()
-    traj = sample(learner.policy, sim, learner.normalizer, learner.rng, learner.action_gen,
-                  horizon=learner.horizon)
+    seeds = EpisodeSeeds(cfg.seed, learner.iteration, 0, cfg.batch_episodes)
+    traj = sampler.sample(learner.policy, learner.normalizer, seeds, learner.horizon)
     t_sample = time.perf_counter() - t0
     # Finite-horizon objective: nothing is owed after step H (truncation), nor
     # after a termination. Psi_h is the chosen form's weight of the score at h.
@@ -235,6 +241,7 @@ def iteration_step(learner: Learner, sim: BatchSim) -> dict:
         "explained_variance": ev,
         "sample_seconds": t_sample,
         "iteration_seconds": time.perf_counter() - t0,
+        **getattr(sampler, "last", {}),  # Ray: workers, restarts, transfer bytes, timings
     }
 
 
@@ -490,7 +497,7 @@ class Trainer:
         reason = "failed"
         self._t_start = time.perf_counter()
         with self._signals():
-            sim = learner.task.make_sim(cfg.batch_episodes, nthread=threads)
+            sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
             try:
                 self.log.open()
@@ -515,7 +522,7 @@ class Trainer:
                     cb.on_exit(self, reason)
         return result
 
-    def _iterate(self, sim: BatchSim, bar) -> None:
+    def _iterate(self, sim, bar) -> None:
         cfg, learner = self.config, self.learner
         m = iteration_step(learner, sim)
         self.env_steps += m["env_steps_iter"]
@@ -587,7 +594,8 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
 # Options that may change when a run is resumed: they do not alter what is learned.
 RESUMABLE = ("iterations", "threads", "checkpoint_every", "eval_episodes", "record_episodes",
              "record_every",
-             "max_skipped_updates")
+             "max_skipped_updates",
+             "backend", "address", "workers")  # seeds are per episode: any backend, same run
 
 
 def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool = True,

@@ -1,0 +1,78 @@
+"""Per-episode seeds: the run's seed decides every episode, whoever samples it.
+
+Episode e of iteration i draws its initial state and its action noise from its
+own stream,
+
+    SeedSequence(seed, spawn_key=(SAMPLE_KEY, i, e)) -> (initial-state rng, noise rng)
+
+so a batch of N episodes is the same whether one process samples all of it or
+W Ray actors each sample a share: seeds are split per episode, never per
+worker. ``SAMPLE_KEY`` keeps these streams apart from the run's other children
+(``SeedSequence(seed).spawn(k)`` uses spawn keys ``(0,) .. (k-1,)``).
+
+The noise of a whole episode, ``eps[h, e] ~ N(0, I)``, is drawn at reset; a
+Gaussian policy turns it into an action ``a = mu(o) + sigma * eps``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjrl.task import State, Task
+
+SAMPLE_KEY = 0x73616D70  # "samp"
+
+
+@dataclass(frozen=True)
+class EpisodeSeeds:
+    """The seeds of episodes ``start .. stop-1`` of iteration ``iteration``."""
+
+    seed: int
+    iteration: int
+    start: int
+    stop: int
+
+    @property
+    def n(self) -> int:
+        return self.stop - self.start
+
+    def sequences(self) -> list[np.random.SeedSequence]:
+        return [np.random.SeedSequence(self.seed, spawn_key=(SAMPLE_KEY, self.iteration, e))
+                for e in range(self.start, self.stop)]
+
+    def split(self, shares: int) -> list[EpisodeSeeds]:
+        """Contiguous shares of the episodes, sizes differing by at most one."""
+        bounds = np.linspace(self.start, self.stop, shares + 1).round().astype(int)
+        return [EpisodeSeeds(self.seed, self.iteration, int(a), int(b))
+                for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+
+    def initial_states(self, task: Task) -> State:
+        """Episode e's initial state from ``task.initial_batch(rng_e, 1)``, joined ``[n]``.
+
+        Each episode has its own rng, so its start (and, with the ``randomize``
+        task option, its model) does not depend on which others share its batch.
+        """
+        parts = [task.initial_batch(np.random.default_rng(ss.spawn(2)[0]), 1)
+                 for ss in self.sequences()]
+        models = None if parts[0].models is None else [m for p in parts for m in p.models]
+        return dataclasses.replace(
+            parts[0], models=models,
+            **{k: np.concatenate([getattr(p, k) for p in parts])
+               for k in ("qpos", "qvel", "act", "sensordata", "time")})
+
+    def noise(self, horizon: int, act_dim: int) -> np.ndarray:
+        """Action noise eps ``[H, n, act_dim]`` float32, each episode from its own stream."""
+        out = np.empty((horizon, self.n, act_dim), np.float32)
+        for j, ss in enumerate(self.sequences()):
+            out[:, j] = np.random.default_rng(ss.spawn(2)[1]).standard_normal(
+                (horizon, act_dim), dtype=np.float32)
+        return out
+
+    def batch_rng(self) -> np.random.Generator:
+        """One generator for the whole share, for simulators that reset themselves
+        (the gymnasium / dm_control adapters): their starts depend on the split."""
+        return np.random.default_rng(np.random.SeedSequence(
+            self.seed, spawn_key=(SAMPLE_KEY, self.iteration, self.start, self.stop)))

@@ -11,6 +11,7 @@ import dataclasses
 import difflib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -190,6 +191,11 @@ def _scalar(kind: type, value: Any) -> Any:
 
 def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
     """Read a TOML file of TrainConfig keys (flat, or under a [train] table)."""
+    return (base or TrainConfig()).with_overrides(read_toml(path), origin=str(path))
+
+
+def read_toml(path: str | Path) -> dict:
+    """The keys a TOML config file sets (flat, or under a [train] table), unvalidated."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -201,7 +207,55 @@ def load_toml(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     if isinstance(data.get("train"), dict):
         data = data["train"]
-    return (base or TrainConfig()).with_overrides(data, origin=str(path))
+    return data
+
+
+# Per-task tuned defaults ship as tasks/<task>.toml (see tasks/*.toml and docs/results/).
+TASK_DEFAULTS_DIR = Path(__file__).resolve().parent.parent / "tasks"
+
+
+def task_defaults_path(task: str) -> Path | None:
+    """The tuned-defaults file of ``task`` (``tasks/<task>.toml``), or None if it has none."""
+    if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", task or ""):
+        return None  # not a file name (a mistyped task fails later, naming the tasks)
+    path = TASK_DEFAULTS_DIR / f"{task}.toml"
+    try:
+        return path if path.is_file() else None
+    except (OSError, ValueError):
+        return None
+
+
+def task_defaults(task: str) -> dict:
+    """The keys ``task``'s tuned-defaults file sets ({} when it has none)."""
+    path = task_defaults_path(task)
+    if path is None:
+        return {}
+    data = read_toml(path)
+    if "task" in data:
+        raise ConfigError(f"{path}: a task's tuned defaults must not set 'task'; remove it")
+    return data
+
+
+def for_task(task: str, **overrides: Any) -> TrainConfig:
+    """``TrainConfig`` for ``task`` with its tuned defaults applied, then ``overrides``.
+
+    Precedence: the dataclass defaults < ``tasks/<task>.toml`` < ``overrides``.
+    (``TrainConfig(task=...)`` alone does not read the tuned defaults.)
+    """
+    path = task_defaults_path(task)
+    cfg = TrainConfig(task=task).with_overrides(task_defaults(task), origin=str(path))
+    return fit_task_defaults(cfg.with_overrides(overrides, origin="overrides"), overrides)
+
+
+def fit_task_defaults(cfg: TrainConfig, given: dict) -> TrainConfig:
+    """Drop tuned defaults that the options in ``given`` (set by the user) rule out.
+
+    A tuned GAE lambda applies to the advantage estimator only: with another
+    ``estimator`` given and no ``gae_lambda``, lambda returns to 1.
+    """
+    if "gae_lambda" not in given and cfg.estimator != "advantage":
+        cfg = dataclasses.replace(cfg, gae_lambda=1.0)
+    return cfg
 
 
 def to_toml(cfg: TrainConfig) -> str:

@@ -22,41 +22,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mjrl.errors import MjrlError
+from mjrl import registry
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
 from mjrl.sim import BatchSim
 from mjrl.task import Task
-
-
-def gymnasium_asset(name: str) -> Path:
-    import gymnasium
-
-    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / name
-
-
-class HalfCheetahTemp(Task):
-    """HalfCheetah-v5's model and cost; a stand-in until the mirror task exists."""
-
-    name = "half-cheetah-temp"
-    xml = str(gymnasium_asset("half_cheetah.xml"))
-    horizon = 1000
-    frame_skip = 5
-    discount = 0.99
-
-    def initial_state(self, rng, n):
-        m = self.model
-        qpos = m.qpos0 + rng.uniform(-0.1, 0.1, size=(n, m.nq))
-        qvel = 0.1 * rng.standard_normal((n, m.nv))
-        return qpos, qvel
-
-    def observe(self, state):
-        return np.concatenate([state.qpos[:, 1:], state.qvel], axis=1)
-
-    def transition_cost(self, state, action, next_state):
-        x_velocity = (next_state.qpos[:, 0] - state.qpos[:, 0]) / self.dt
-        return -(x_velocity - 0.1 * np.sum(action**2, axis=1))
 
 
 def rollout(task: Task, episodes: int, horizon: int, seed: int = 0):
@@ -82,12 +53,7 @@ def main() -> None:
     p.add_argument("--step", type=int, help="step for --screenshot")
     args = p.parse_args()
 
-    try:  # the mirror task, where the registry has it
-        from mjrl import registry
-
-        task = registry.make("half-cheetah")
-    except MjrlError:
-        task = HalfCheetahTemp()
+    task = registry.make("half-cheetah")  # the HalfCheetah-v5 mirror
     traj = rollout(task, args.episodes, args.horizon)
     rec = Recording(args.out, task)
     rec.add_trajectories(traj, iteration=0)

@@ -46,7 +46,6 @@ import torch
 from mujoco import rollout as mj_rollout
 
 from mjrl import registry
-from mjrl.errors import MjrlError
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
@@ -55,29 +54,6 @@ from mjrl.task import State, Task
 
 GYM_ASSETS = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets"
 TARGETS = {"gymnasium": 3.5, "envpool": 1.15, "limit": 0.85}  # half-cheetah, N >= 64
-
-
-class HalfCheetahBench(Task):
-    """gymnasium HalfCheetah-v5 as an mjrl task (the benchmark's own copy)."""
-
-    name = "half-cheetah-bench"
-    xml = str(GYM_ASSETS / "half_cheetah.xml")
-    horizon = 1000
-    frame_skip = 5
-    discount = 0.99
-    description = "gymnasium HalfCheetah-v5 model, obs and cost (cost = -reward)"
-
-    def initial_state(self, rng: np.random.Generator, n: int):
-        m = self.model
-        return (m.qpos0 + rng.uniform(-0.1, 0.1, (n, m.nq)),
-                0.1 * rng.standard_normal((n, m.nv)))
-
-    def observe(self, state: State) -> np.ndarray:
-        return np.concatenate([state.qpos[:, 1:], state.qvel], axis=1)
-
-    def transition_cost(self, state, action, next_state) -> np.ndarray:
-        x_velocity = (next_state.qpos[:, 0] - state.qpos[:, 0]) / self.dt
-        return -(x_velocity - 0.1 * np.sum(action**2, axis=1))
 
 
 class InvertedPendulumBench(Task):
@@ -105,28 +81,18 @@ class InvertedPendulumBench(Task):
         return np.abs(state.qpos[:, 1]) > 0.2
 
 
-# benchmark name -> (fallback task class, gymnasium/EnvPool id, registry name to prefer)
+# benchmark name -> (mjrl task: a registry name or a local Task class, gymnasium/EnvPool id).
+# gymnasium has no MuJoCo cart-pole swing-up, so cart-pole compares on InvertedPendulum-v5.
 TASKS = {
-    "half-cheetah": (HalfCheetahBench, "HalfCheetah-v5", "half-cheetah"),
-    "cartpole": (InvertedPendulumBench, "InvertedPendulum-v5", None),
+    "half-cheetah": ("half-cheetah", "HalfCheetah-v5"),  # the built-in HalfCheetah-v5 mirror
+    "cartpole": (InvertedPendulumBench, "InvertedPendulum-v5"),
 }
 
 
 def bench_task(kind: str) -> Task:
-    """The mjrl task for ``kind``: the registry's mirror if it has the same model."""
-    cls, _, preferred = TASKS[kind]
-    local = cls()
-    if preferred is not None:
-        try:
-            task = registry.make(preferred)
-            m, ref = task.model, local.model
-            if (task.frame_skip, m.nq, m.nv, m.nu, task.obs_dim) == (
-                    local.frame_skip, ref.nq, ref.nv, ref.nu, local.obs_dim) \
-                    and m.opt.timestep == ref.opt.timestep:
-                return task
-        except MjrlError:
-            pass
-    return local
+    """The mjrl task for benchmark ``kind``."""
+    task, _ = TASKS[kind]
+    return registry.make(task) if isinstance(task, str) else task()
 
 
 def make_policy(task: Task, seed: int = 0) -> GaussianMLP:
@@ -309,7 +275,7 @@ def fmt_ratio(values) -> str:
 def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
                engines: bool, envpool_ok: bool, envpool_msg: str) -> dict:
     task = bench_task(kind)
-    _, gym_id, _ = TASKS[kind]
+    _, gym_id = TASKS[kind]
     methods = {"mjrl": MjrlSampler(task, n, threads, "rollout", seconds)}
     if engines:
         methods["mjrl (batch engine)"] = MjrlSampler(task, n, threads, "batch", seconds)

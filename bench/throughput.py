@@ -114,6 +114,7 @@ class MjrlSampler:
         self.horizon = 10
         rate = self.run(warmup=True)
         self.horizon = int(np.clip(rate * seconds / n, 10, 1000))
+        self.run()  # a workload of the measured size for WorkloadLimit
 
     def run(self, warmup=False) -> float:
         self.seed += 1
@@ -122,6 +123,7 @@ class MjrlSampler:
                       self.gen, horizon=self.horizon)
         dt = time.perf_counter() - t
         self.diverged = int(traj.diverged.sum())
+        self.last = (self.seed, traj.act.numpy())  # the workload, for WorkloadLimit
         return self.n * self.horizon / dt
 
     def close(self):
@@ -233,6 +235,43 @@ class PhysicsLimit:
         pass
 
 
+class WorkloadLimit:
+    """The physics limit of the sampler's own workload: mjrl's last sample
+    (the same N initial states and the N x H actions it took) replayed open
+    loop by native single-thread stepping, one MjData, no Python in the loop.
+
+    mj_step's cost depends on the states visited (contacts), so this is the
+    like-for-like limit for the mjrl rows; `PhysicsLimit` steps one long
+    random-action episode instead.
+    """
+
+    def __init__(self, sampler: MjrlSampler):
+        self.sampler, m = sampler, sampler.task.model
+        self.data = mujoco.MjData(m)
+        self.nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+    def run(self) -> float:
+        task, m = self.sampler.task, self.sampler.task.model
+        seed, act = self.sampler.last
+        H, n = act.shape[0], act.shape[1]
+        fs = task.frame_skip
+        state = task.initial_batch(np.random.default_rng(seed), n)  # as sim.reset(rng)
+        x0 = np.zeros((n, self.nstate))
+        x0[:, 1:1 + m.nq], x0[:, 1 + m.nq:1 + m.nq + m.nv] = state.qpos, state.qvel
+        control = np.repeat(act.transpose(1, 0, 2).astype(np.float64), fs, axis=1)
+        out = np.zeros((n, H * fs, self.nstate))
+        sensor = np.zeros((n, H * fs, m.nsensordata))
+        with mj_rollout.Rollout(nthread=0) as pool:
+            t = time.perf_counter()
+            pool.rollout([m] * n, [self.data], x0, control, skip_checks=True, nstep=H * fs,
+                         state=out, sensordata=sensor, chunk_size=1)
+            dt = time.perf_counter() - t
+        return n * H / dt
+
+    def close(self):
+        pass
+
+
 # --- measurement ---------------------------------------------------------------------
 
 
@@ -282,16 +321,18 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
     methods["gymnasium"] = GymSync(task, gym_id, n, seconds)
     if envpool_ok:
         methods["envpool"] = EnvPoolSync(task, gym_id, n, threads, seconds)
-    methods["limit"] = PhysicsLimit(task, seconds)
+    methods["limit"] = WorkloadLimit(methods["mjrl"])
+    methods["limit (long episode)"] = PhysicsLimit(task, seconds)
     cpu = {}
     try:
         rates = interleaved(methods, repeats, cpu)
     finally:
         for m in methods.values():
             m.close()
-    rates["limit"] = [r * threads for r in rates["limit"]]
+    for k in ("limit", "limit (long episode)"):
+        rates[k] = [r * threads for r in rates[k]]
     ratios = {}
-    for peer in ("gymnasium", "envpool", "limit"):
+    for peer in ("gymnasium", "envpool", "limit", "limit (long episode)"):
         if peer in rates:
             ratios[peer] = [a / b for a, b in zip(rates["mjrl"], rates[peer], strict=True)]
             if "mjrl (batch engine)" in rates:
@@ -302,7 +343,10 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
         "mjrl (batch engine)": f"mjrl BatchSim sampler, batch engine ({threads} threads)",
         "gymnasium": f"gymnasium {gymnasium.__version__} SyncVectorEnv {gym_id} (1 thread)",
         "envpool": f"{envpool_msg} {gym_id} sync ({threads} threads)",
-        "limit": f"physics limit: 1-thread native mj_step x {threads}",
+        "limit": f"physics limit: mjrl's episodes replayed by 1-thread native mj_step "
+                 f"x {threads}",
+        "limit (long episode)": f"physics limit (one long random-action episode, 1-thread "
+                                f"native mj_step) x {threads}",
     }
     print(f"\n## {kind}: {task.name} ({Path(str(task.xml)).name}, frame skip {task.frame_skip}), "
           f"N = {n}, {threads} threads, {repeats} repeats of ~{seconds:g} s per method\n")
@@ -314,27 +358,29 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
         print(f"| EnvPool {gym_id} | n/a: {envpool_msg} | - |")
     print("\n| ratio | median [min .. max] | target |\n|---|---|---|")
     for k, v in ratios.items():
-        peer = k.split(" ")[0]
+        engine = " (batch engine)" if "batch engine" in k else ""
+        peer = k.replace(" (batch engine)", "")
         target = TARGETS.get(peer) if kind == "half-cheetah" and n >= 64 else None
         med = spread(v)[0]
         verdict = "-" if target is None else f">= {target} {'met' if med >= target else 'NOT met'}"
-        engine = " (batch engine)" if "batch" in k else ""
         print(f"| mjrl{engine} / {peer} | {fmt_ratio(v)} | {verdict} |")
     if not envpool_ok:
         print(f"| mjrl / envpool | n/a: {envpool_msg} | - |")
     eff = ", ".join(f"{k} {np.median(cpu['limit']) / np.median(cpu[k]):.2f}"
-                    for k in cpu if k != "limit")
+                    for k in cpu if not k.startswith("limit"))
     print("\nCPU efficiency (physics-limit CPU time / method CPU time per env step; 1 = no "
           f"overhead over bare mj_step): {eff}")
     return {"task": kind, "n": n, "threads": threads, "rates": rates, "ratios": ratios,
-            "cpu_us_per_step": cpu}
+            "cpu_us_per_step": cpu,
+            "limit_workload": {"seed": methods["mjrl"].last[0],
+                               "horizon": int(methods["mjrl"].last[1].shape[0]),
+                               "episodes": int(methods["mjrl"].last[1].shape[1])}}
 
 
 def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     task = bench_task("half-cheetah")
     gym_id = TASKS["half-cheetah"][1]
     rows = []
-    limit = PhysicsLimit(task, seconds)
     print(f"\n## scaling: half-cheetah, mjrl sampler (rollout engine) vs the physics limit "
           f"and EnvPool, {repeats} repeats of ~{seconds:g} s\n")
     head = "| N | threads | mjrl env steps/s | mjrl / limit | mjrl CPU efficiency |"
@@ -343,7 +389,8 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     print("|" + "---|" * (head.count("|") - 1))
     for n in ns:
         for t in threads_list:
-            methods = {"mjrl": MjrlSampler(task, n, t, "rollout", seconds), "limit": limit}
+            sampler = MjrlSampler(task, n, t, "rollout", seconds)
+            methods = {"mjrl": sampler, "limit": WorkloadLimit(sampler)}
             if envpool_ok:
                 methods["envpool"] = EnvPoolSync(task, gym_id, n, t, seconds)
             cpu = {}

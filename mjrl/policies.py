@@ -48,6 +48,9 @@ from torch import nn
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+# The same functions those modules' forward() call, for the sampler's fast path.
+ACTIVATION_FNS = {"tanh": torch.tanh, "relu": torch.relu,
+                  "elu": lambda u: nn.functional.elu(u, alpha=1.0)}
 
 POLICIES = ("mlp", "linear", "time-varying", "open-loop", "gru", "lstm")
 
@@ -255,6 +258,33 @@ class GaussianMLP(GaussianPolicy):
             x = act(u)
             cache.append((x, u))
         return x, cache
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
+            deterministic: bool = False, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """Sample a ~ pi(. | o): `GaussianPolicy.act` with the module calls unrolled.
+
+        The sampler calls this once per control step, so it skips the module
+        machinery (hooks, the score cache) and calls the functions the layers'
+        ``forward`` would: the arithmetic, and so every bit of the result, is
+        that of ``distribution(obs)`` (tests/test_policies.py).
+        """
+        mean, z = self.mean_features(obs)
+        if deterministic:
+            return mean
+        log_std = self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
+        return self._sample(mean, log_std, generator, False, noise)
+
+    def mean_features(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mu(o), last hidden layer z(o)), the layers' functions called directly.
+
+        No ``no_grad`` of its own: the sampler calls it inside one.
+        """
+        f = ACTIVATION_FNS[self.activation]
+        x = self._inputs(obs)
+        for layer in self.trunk:
+            x = f(nn.functional.linear(x, layer.weight, layer.bias))
+        return nn.functional.linear(x, self.mean_layer.weight, self.mean_layer.bias), x
 
     def _trunk_score(self, cache, z, delta_z):
         """Backpropagation written out: delta_u = delta_z * f'(u); dW = delta_u x^T."""

@@ -9,6 +9,9 @@ and costing nothing. Reaching H truncates an episode, it does not terminate it.
 
 from __future__ import annotations
 
+import inspect
+import threading
+from concurrent.futures import wait
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +19,9 @@ import torch
 
 from mjrl.errors import PluginError
 from mjrl.normalizer import ObsNormalizer
+from mjrl.policies import GaussianMLP
 from mjrl.sim import BatchSim
+from mjrl.task import State
 
 
 @dataclass
@@ -115,80 +120,215 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
     task = sim.task
     H = horizon or task.horizon
     N = sim.n
-    obs_dim, act_dim = task.obs_dim, task.act_dim
-    # numpy buffers, handed to torch without copies at the end
-    raw_obs = np.zeros((H, N, obs_dim), dtype=np.float32)
-    obs = np.zeros((H, N, obs_dim), dtype=np.float32)
-    act = np.zeros((H, N, act_dim), dtype=np.float32)
-    cost = np.zeros((H, N), dtype=np.float32)
-    mask = np.zeros((H, N), dtype=np.float32)
-    qpos = np.zeros((H + 1, N, task.model.nq)) if record_qpos else None
-    time = np.zeros((H + 1, N))
-    alive = np.ones(N, dtype=bool)
-    terminated = np.zeros(N, dtype=bool)
+    buf = _Buffers(H, N, task, record_qpos)
     normalize = _normalizer_fn(normalizer)
+    state = sim.reset(rng) if start is None else sim.set_state(start)
+    if not _use_lanes(sim, policy, deterministic, noise):
+        final_o = _run(policy, sim, normalize, state, buf.view(0, N), H, generator,
+                       deterministic, noise)
+        return buf.trajectories(final_o, sim.diverged.copy(), normalize)
+    if not deterministic and noise is None:
+        # the draws a single lane would make, in the same order: same episodes
+        noise = torch.stack([torch.randn((N, task.act_dim), generator=generator,
+                                         dtype=_param_dtype(policy)) for _ in range(H)])
+    lanes = sim.lane_sims()
+    stop = threading.Event()
 
+    def run_lane(lo, hi, lane):
+        try:
+            lane_state = lane.set_state(_slice_state(state, lo, hi))
+            with torch.no_grad():
+                return _run(policy, lane, normalize, lane_state, buf.view(lo, hi), H, None,
+                            deterministic, None if noise is None else noise[:, lo:hi], stop)
+        except BaseException:
+            stop.set()  # the other lanes stop at their next step
+            raise
+
+    futures = [sim.lane_executor().submit(run_lane, *lane) for lane in lanes[1:]]
+    try:
+        first = run_lane(*lanes[0])
+    finally:  # after an error or Ctrl-C too (run_lane set `stop`): no lane outlives the call
+        wait(futures)
+    final_o = np.concatenate([first] + [f.result() for f in futures])
+    sim.gather_lanes()
+    return buf.trajectories(final_o, sim.diverged.copy(), normalize)
+
+
+def _use_lanes(sim, policy, deterministic: bool, noise) -> bool:
+    """Lanes need the action noise up front (or none): a policy that cannot take
+    ``noise=`` is sampled in one lane."""
+    if getattr(sim, "lanes", 1) <= 1:
+        return False
+    if deterministic or noise is not None:
+        return True
+    fn = policy.step if getattr(policy, "sequential", False) else policy.act
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+    return "noise" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def _param_dtype(policy) -> torch.dtype:
+    for p in policy.parameters():
+        return p.dtype
+    return torch.float32
+
+
+def _slice_state(state: State, lo: int, hi: int) -> State:
+    """Episodes lo..hi of a batch state."""
+    return State(qpos=state.qpos[lo:hi], qvel=state.qvel[lo:hi], act=state.act[lo:hi],
+                 sensordata=np.asarray(state.sensordata)[lo:hi],
+                 time=np.asarray(state.time)[lo:hi], step=state.step,
+                 sensor_slices=state.sensor_slices,
+                 models=None if state.models is None else state.models[lo:hi])
+
+
+class _Buffers:
+    """The trajectory arrays of N episodes; each lane writes its block of columns."""
+
+    def __init__(self, H: int, N: int, task, record_qpos: bool):
+        self.raw_obs = np.zeros((H, N, task.obs_dim), dtype=np.float32)
+        self.obs = np.zeros((H, N, task.obs_dim), dtype=np.float32)
+        self.act = np.zeros((H, N, task.act_dim), dtype=np.float32)
+        self.cost = np.zeros((H, N), dtype=np.float32)
+        self.mask = np.zeros((H, N), dtype=np.float32)
+        self.qpos = np.zeros((H + 1, N, task.model.nq)) if record_qpos else None
+        self.time = np.zeros((H + 1, N))
+        self.terminated = np.zeros(N, dtype=bool)
+
+    def view(self, lo: int, hi: int) -> dict:
+        names = ("raw_obs", "obs", "act", "cost", "mask", "qpos", "time")
+        out = {k: None if getattr(self, k) is None else getattr(self, k)[:, lo:hi]
+               for k in names}
+        out["terminated"] = self.terminated[lo:hi]
+        return out
+
+    def trajectories(self, final_o, diverged, normalize) -> Trajectories:
+        return Trajectories(
+            obs=torch.from_numpy(self.obs), raw_obs=torch.from_numpy(self.raw_obs),
+            act=torch.from_numpy(self.act), cost=torch.from_numpy(self.cost),
+            mask=torch.from_numpy(self.mask), terminated=torch.from_numpy(self.terminated),
+            diverged=torch.from_numpy(diverged), final_obs=torch.from_numpy(normalize(final_o)),
+            qpos=self.qpos, time=self.time,
+        )
+
+
+def _run(policy, sim, normalize, state, out: dict, H: int, generator, deterministic, noise,
+         stop: threading.Event | None = None) -> np.ndarray:
+    """Roll ``sim`` (started at ``state``) for H steps, writing into the arrays of
+    ``out`` (``[H, n, ...]`` views); returns the raw observation after the last step.
+
+    The loop does only what the next action needs (observe, normalize, act,
+    step) plus the task's cost and termination hooks; masks, absorbing costs and
+    the cost checks are formed for all steps at once afterwards.
+    """
+    task = sim.task
+    N, obs_dim = sim.n, task.obs_dim
+    raw_obs, obs, act = out["raw_obs"], out["obs"], out["act"]
+    qpos, time = out["qpos"], out["time"]
+    record_qpos = qpos is not None
+    step_fn = sim.step if isinstance(sim, BatchSim) else None  # views: see BatchSim.state
+    cost_raw = np.zeros((H, N))
+    diverged = np.zeros((H, N), dtype=bool)  # diverged by the end of step h (sticky)
+    done = np.zeros((H, N), dtype=bool)  # terminal(x_{h+1})
     sequential = getattr(policy, "sequential", False)
     memory = policy.initial_memory(N) if sequential else None
-    state = sim.reset(rng) if start is None else sim.set_state(start)
+    # The fast path (memoryless MLP, state-independent sigma, noise known):
+    # a_h = mu(o_h) + (sigma * eps)_h with sigma * eps formed once for all steps,
+    # the same arithmetic as policy.act(o_h, noise=eps_h).
+    fast = isinstance(policy, GaussianMLP) and type(policy).act is GaussianMLP.act \
+        and not sequential and not policy.state_dependent_std \
+        and (deterministic or noise is not None)
+    scaled = None if not fast or deterministic else torch.exp(policy.log_std) * noise
     o = _observe(task, state, N, obs_dim)
+    steps = 0
     for h in range(H):
+        if stop is not None and stop.is_set():
+            break
         if record_qpos:
             qpos[h] = state.qpos
         time[h] = state.time
         raw_obs[h] = o
-        obs[h] = normalize(o)
+        normalize(o, out=obs[h])
         obs_h = torch.from_numpy(obs[h])
-        # noise= only when given, so policies without that keyword still sample
-        eps = {} if noise is None else {"noise": noise[h]}
-        if sequential:
+        if fast:
+            a = policy.mean_features(obs_h)[0]
+            if scaled is not None:
+                a = a + scaled[h]
+        elif sequential:
+            # noise= only when given, so policies without that keyword still sample
+            eps = {} if noise is None else {"noise": noise[h]}
             a, memory = policy.step(obs_h, h, memory, generator=generator,
                                     deterministic=deterministic, **eps)
         else:
+            eps = {} if noise is None else {"noise": noise[h]}
             a = policy.act(obs_h, generator=generator, deterministic=deterministic, **eps)
         a_np = a.numpy()
         act[h] = a_np
         a_np = a_np.astype(np.float64)
-        next_state = sim.step(a_np)
-        c = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,), "cost()")
-        alive &= ~sim.diverged
-        if not np.isfinite(c).all() and not np.isfinite(c[alive]).all():
-            raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
-        mask[h] = alive
-        cost[h] = np.where(alive, c, 0.0)
-        done = task.terminal(next_state)
-        if done is not None:
-            done = np.asarray(done, dtype=bool).reshape(N) & alive
-            terminated |= done
-            alive &= ~done
+        next_state = sim.step(a_np) if step_fn is None else step_fn(a_np, copy=False)
+        cost_raw[h] = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,),
+                               "cost()")
+        diverged[h] = sim.diverged
+        d = task.terminal(next_state)
+        if d is not None:
+            done[h] = np.asarray(d, dtype=bool).reshape(N)
         state = next_state
         o = _observe(task, state, N, obs_dim)
+        steps += 1
     if record_qpos:
-        qpos[H] = state.qpos
-    time[H] = state.time
-    return Trajectories(
-        obs=torch.from_numpy(obs), raw_obs=torch.from_numpy(raw_obs), act=torch.from_numpy(act),
-        cost=torch.from_numpy(cost), mask=torch.from_numpy(mask),
-        terminated=torch.from_numpy(terminated), diverged=torch.from_numpy(sim.diverged.copy()),
-        final_obs=torch.from_numpy(normalize(o)), qpos=qpos, time=time,
-    )
+        qpos[steps] = state.qpos
+    time[steps] = state.time
+    _absorb(task, cost_raw[:steps], diverged[:steps], done[:steps], out)
+    return o
+
+
+def _absorb(task, cost_raw, diverged, done, out) -> None:
+    """Masks and costs from the per-step hooks: an episode runs at step h unless
+    it diverged by the end of step h or reached a terminal state before h; from
+    then on it is absorbing (masked, costing 0). Non-finite costs are the task's
+    fault where the episode is running."""
+    H, N = cost_raw.shape
+    ends = done & ~diverged  # a termination counts while the physics is good
+    first = np.where(ends.any(0), ends.argmax(0), H)  # the terminal step, or H
+    running = ~diverged & (np.arange(H)[:, None] <= first[None, :])
+    if not np.isfinite(cost_raw[running]).all():
+        raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
+    out["mask"][:H] = running
+    out["cost"][:H] = np.where(running, cost_raw, 0.0)
+    out["terminated"][:] = ends.any(0)
 
 
 def _normalizer_fn(normalizer):
-    """``o -> normalizer(o)`` as float32 numpy, with the statistics read once.
+    """``normalize(o, out=None)``: ``normalizer(o)`` as float32 numpy (into ``out``
+    when given), with the statistics read once.
 
     The statistics are fixed while sampling, so an `ObsNormalizer` is applied
-    in numpy with the same float64 arithmetic (bit-identical to its forward);
-    any other callable is called as is.
+    in numpy with the same float64 arithmetic (bit-identical to its forward;
+    max then min is ``clip``); any other callable is called as is.
     """
+    def finish(x, out):
+        if out is None:
+            return x.astype(np.float32)
+        out[...] = x
+        return out
+
     if type(normalizer) is not ObsNormalizer:
-        return lambda o: np.asarray(normalizer(o), dtype=np.float32)
+        return lambda o, out=None: finish(np.asarray(normalizer(o), dtype=np.float32), out)
     if not normalizer.enabled or float(normalizer.count) <= 0:
-        return lambda o: o.astype(np.float32)
+        return lambda o, out=None: finish(o, out)
     mean = normalizer.mean.double().numpy().copy()
     std = np.sqrt(normalizer.var.double().numpy() + normalizer.eps)
-    clip = normalizer.clip
-    return lambda o: np.clip((o - mean) / std, -clip, clip).astype(np.float32)
+    clip = float(normalizer.clip)
+
+    def normalize(o, out=None):
+        x = np.subtract(o, mean)
+        np.divide(x, std, out=x)
+        np.maximum(x, -clip, out=x)
+        return finish(np.minimum(x, clip, out=x), out)
+
+    return normalize
 
 
 def _observe(task, state, n: int, obs_dim: int) -> np.ndarray:

@@ -28,6 +28,18 @@ episode by the batch engine) or whose time did not advance by the control step
 stepping an episode that warned) is flagged in ``diverged``. Its state is
 frozen at the last good value so it never poisons the rest of the batch.
 
+Lanes: with more than one simulator thread the batch is split into ``lanes``
+contiguous blocks of episodes, each a single-threaded BatchSim of its own.
+`mjrl.rollout.sample` drives every lane from its own Python thread (the
+simulator and torch release the GIL), so one lane's policy forward and
+bookkeeping overlap the other lanes' physics and no thread waits at a
+per-step barrier for the slowest episode. Each lane still does one batched
+policy forward and one native call per control step for its episodes. Lanes
+change nothing in the results: the episodes are the same bit for bit
+(tests/test_sim.py). A task whose hooks keep state between calls (a task
+attribute ``thread_safe = False``, e.g. the noise options of
+`mjrl.task_options`) is sampled in one lane.
+
 Per-episode models (domain randomization): ``BatchSim(task, n, models=[...])``
 with N models compiled from the same MJCF (same sizes, different parameters).
 When the task's physical parameters are randomized per episode (task option
@@ -40,6 +52,7 @@ called once per control step.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -59,6 +72,12 @@ DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+# Lanes start at multiples of this many episodes, and default lanes hold at
+# least this many: a smaller block is not worth a thread, and torch's CPU matrix
+# products round a block of rows the same way as inside the whole batch only
+# when it starts at a multiple of 4 rows (and has at least 4) -- so the policy's
+# actions match the unsplit batch bit for bit (tests/test_sim.py checks it).
+MIN_LANE = 4
 MAX_VALUE = 1e10  # mjMAXVAL: MuJoCo treats larger qpos/qvel as diverged
 
 
@@ -90,6 +109,15 @@ def state_layout(model: mujoco.MjModel, spec: int = STATE_SPEC) -> dict[str, sli
     return layout
 
 
+def lane_edges(n: int, lanes: int) -> list[int]:
+    """Episode boundaries of ``lanes`` near-equal blocks of ``n``, each starting at
+    a multiple of `MIN_LANE` when every block can hold that many."""
+    if n < MIN_LANE * lanes:
+        return [round(i * n / lanes) for i in range(lanes + 1)]
+    blocks = n // MIN_LANE  # whole blocks; the last lane takes the remainder
+    return [MIN_LANE * round(i * blocks / lanes) for i in range(lanes)] + [n]
+
+
 def default_chunk_size(n: int, nthread: int) -> int:
     """Episodes per thread-pool work item: about eight work items per thread.
 
@@ -113,13 +141,16 @@ class BatchSim:
             compiled from the task's MJCF so the sizes match; default: the
             task's model for every episode.
         engine: ``"rollout"`` or ``"batch"`` (see the module docstring).
+        lanes: blocks of episodes sampled concurrently by `mjrl.rollout.sample`,
+            each on one thread; default: one per simulator thread, with at least
+            `MIN_LANE` episodes each, or 1 for a task with ``thread_safe = False``.
     """
 
-    _pool = _batch = None
+    _pool = _batch = _executor = _lane_sims = None
 
     def __init__(self, task: Task, n: int, nthread: int | None = None,
                  chunk_size: int | None = None, models: list[mujoco.MjModel] | None = None,
-                 engine: str = "rollout"):
+                 engine: str = "rollout", lanes: int | None = None):
         if engine not in ENGINES:
             raise ConfigError(f"unknown sim engine {engine!r}; choose one of {', '.join(ENGINES)}")
         self.task = task
@@ -130,6 +161,7 @@ class BatchSim:
         self.nthread = max(1, available_cores() if nthread is None else int(nthread))
         self.chunk_size = int(chunk_size or default_chunk_size(self.n, self.nthread))
         self.engine = engine
+        self.lanes = self._lane_count(lanes)
         m = self.model
         self._models = self._default_models = self._check_models(models)
         self._ctor_models = None if models is None else self._models
@@ -138,13 +170,15 @@ class BatchSim:
         self.layout = state_layout(m)
         self.sensor_slices = sensor_slices(m)
         fs = task.frame_skip
-        self._x = np.zeros((self.n, self.nstate))
-        self._sensordata = np.zeros((self.n, m.nsensordata))
+        # Two state buffers: a step writes the other one and swaps, so the views
+        # handed out by step(copy=False) stay valid until the step after next.
+        self._xs = [np.zeros((self.n, self.nstate)) for _ in range(2)]
+        self._sensors = [np.zeros((self.n, m.nsensordata)) for _ in range(2)]
+        self._x, self._sensordata = self._xs[0], self._sensors[0]
         self.diverged = np.zeros(self.n, dtype=bool)
         self.step_index = 0
         self._dt = float(m.opt.timestep)
         self._step_time = fs * self._dt
-        self._time = self._x[:, self.layout["time"]][:, 0]  # view
         self._time_index = self.layout["time"].start
         self._min_advance = self._step_time - 0.5 * self._dt
         if engine == "rollout":
@@ -185,7 +219,53 @@ class BatchSim:
                                   "each per-episode model from the task's MJCF")
         return models
 
+    def _lane_count(self, lanes: int | None) -> int:
+        thread_safe = bool(getattr(self.task, "thread_safe", True))
+        if lanes is None:  # lanes of at least MIN_LANE episodes (see MIN_LANE)
+            return max(1, min(self.nthread, self.n // MIN_LANE)) if thread_safe else 1
+        lanes = int(lanes)
+        if not 1 <= lanes <= self.n:
+            raise ConfigError(f"BatchSim lanes={lanes} is invalid: use 1 to n={self.n} lanes")
+        if lanes > 1 and not thread_safe:
+            raise ConfigError(f"task {self.task.name!r} keeps state in its hooks "
+                              "(thread_safe = False): sample it with lanes=1")
+        return lanes
+
+    def lane_sims(self) -> list[tuple[int, int, BatchSim]]:
+        """The lanes as (first episode, end, single-threaded BatchSim of those episodes)."""
+        if self._lane_sims is None:
+            edges = lane_edges(self.n, self.lanes)
+            models = self._ctor_models
+            self._lane_sims = [
+                (lo, hi, BatchSim(self.task, hi - lo, nthread=1, engine=self.engine, lanes=1,
+                                  models=None if models is None else models[lo:hi]))
+                for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        return self._lane_sims
+
+    def lane_executor(self) -> ThreadPoolExecutor:
+        """Threads for lanes 1.. (lane 0 runs on the calling thread)."""
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max(1, self.lanes - 1),
+                                                thread_name_prefix="mjrl-lane")
+        return self._executor
+
+    def gather_lanes(self) -> None:
+        """Take the lanes' current states as this batch's (after a lane-wise rollout)."""
+        for lo, hi, lane in self._lane_sims or ():
+            self._x[lo:hi] = lane._x
+            self._sensordata[lo:hi] = lane._sensordata
+            self.diverged[lo:hi] = lane.diverged
+            self.step_index = lane.step_index
+        if self._batch is not None:  # continue from here (the solver warm start restarts)
+            self._load_batch(~self.diverged)
+
     def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
+        for _, _, lane in self._lane_sims or ():
+            lane.close()
+        self._lane_sims = None
         if self._pool is not None:
             self._pool.close()
             self._pool = None
@@ -217,6 +297,10 @@ class BatchSim:
             self._load_batch(~self.diverged)
         return self.state()
 
+    @property
+    def _time(self) -> np.ndarray:
+        return self._x[:, self._time_index]
+
     def _load_batch(self, ok: np.ndarray) -> None:
         v, x, lay = self._views, self._x, self.layout
         v["time"][ok] = self._time[ok]
@@ -229,22 +313,31 @@ class BatchSim:
         """Sample N initial states from the task and start from them."""
         return self.set_state(self.task.initial_batch(rng, self.n))
 
-    def state(self) -> State:
-        """The current batch state (copies, safe to keep)."""
+    def state(self, copy: bool = True) -> State:
+        """The current batch state: copies, safe to keep; or with ``copy=False``
+        views, valid until the step after next (what the sampler needs)."""
         lay, x = self.layout, self._x
+        if copy:
+            return State(
+                qpos=x[:, lay["qpos"]].copy(),
+                qvel=x[:, lay["qvel"]].copy(),
+                act=x[:, lay["act"]].copy() if "act" in lay else np.zeros((self.n, 0)),
+                sensordata=self._sensordata.copy(),
+                time=self._time.copy(),
+                step=self.step_index,
+                sensor_slices=self.sensor_slices,
+                models=self._episode_models,
+            )
         return State(
-            qpos=x[:, lay["qpos"]].copy(),
-            qvel=x[:, lay["qvel"]].copy(),
-            act=x[:, lay["act"]].copy() if "act" in lay else np.zeros((self.n, 0)),
-            sensordata=self._sensordata.copy(),
-            time=self._time.copy(),
-            step=self.step_index,
-            sensor_slices=self.sensor_slices,
-            models=self._episode_models,
+            qpos=x[:, lay["qpos"]], qvel=x[:, lay["qvel"]],
+            act=x[:, lay["act"]] if "act" in lay else x[:, :0],
+            sensordata=self._sensordata, time=self._time, step=self.step_index,
+            sensor_slices=self.sensor_slices, models=self._episode_models,
         )
 
-    def step(self, action: np.ndarray) -> State:
-        """Hold ``action`` ([N, nu]) for one control step; return the new state."""
+    def step(self, action: np.ndarray, copy: bool = True) -> State:
+        """Hold ``action`` ([N, nu]) for one control step; return the new state
+        (``copy=False``: as views, see `state`)."""
         action = np.asarray(action, dtype=np.float64)
         bad = None
         if not np.isfinite(action).all():
@@ -263,15 +356,16 @@ class BatchSim:
         if bad is not None or slow.any() or not np.isfinite(new_x).all():
             bad = slow | ~np.isfinite(new_x).all(axis=1) | (False if bad is None else bad)
             self.diverged |= bad
-        if self.diverged.any():
-            ok = ~self.diverged
-            self._x[ok] = new_x[ok]
-            self._sensordata[ok] = new_sensor[ok]
-        else:
-            self._x[:] = new_x
-            self._sensordata[:] = new_sensor
+        k = 1 if self._x is self._xs[0] else 0
+        x, sensor = self._xs[k], self._sensors[k]
+        x[:] = new_x
+        sensor[:] = new_sensor
+        if self.diverged.any():  # frozen at the last good state
+            x[self.diverged] = self._x[self.diverged]
+            sensor[self.diverged] = self._sensordata[self.diverged]
+        self._x, self._sensordata = x, sensor
         self.step_index += 1
-        return self.state()
+        return self.state(copy)
 
     def _advance_rollout(self, action: np.ndarray):
         control, control_spec = self._control_input(action)

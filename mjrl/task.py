@@ -104,6 +104,11 @@ class Task:
         goal_joints: names of joints that only hold a goal (e.g. a target
             body on two slide joints, sampled by ``initial_state`` and never
             moved by any force). Process noise leaves them alone.
+        thread_safe: True (default) when the hooks are pure functions of their
+            arguments, as they should be: then the sampler runs blocks of
+            episodes on several threads at once (`mjrl.sim` lanes). Set it to
+            False if a hook keeps state between calls (e.g. draws from a
+            generator held by the task); the task is then sampled in one lane.
 
     ``act_dim`` defaults to the model's actuator count; a task may set it as a
     class attribute to declare the action size it expects, and `validate`
@@ -118,6 +123,7 @@ class Task:
     benchmark: str | None = None
     description: str = ""
     goal_joints: tuple[str, ...] = ()
+    thread_safe: bool = True
 
     # --- the model -------------------------------------------------------
     @cached_property
@@ -125,9 +131,9 @@ class Task:
         """The compiled MuJoCo model (x' = f(x, a))."""
         return load_model(self.xml, type(self))
 
-    @property
+    @cached_property
     def dt(self) -> float:
-        """Control time step in seconds."""
+        """Control time step in seconds (read once: hooks use it every step)."""
         return float(self.frame_skip * self.model.opt.timestep)
 
     @property

@@ -193,6 +193,10 @@ class OptionsTask(Task):
                      "description", "goal_joints"):
             setattr(self, attr, getattr(base, attr))
         self.rng = np.random.default_rng(0)
+        # observe/applied_control/applied_force draw from self.rng when noisy
+        noisy = self.options.obs_noise or self.options.actuator_failure \
+            or self.options.process_noise
+        self.thread_safe = bool(getattr(base, "thread_safe", True)) and not noisy
 
     @cached_property
     def model(self) -> mujoco.MjModel:

@@ -194,3 +194,21 @@ def test_recurrent_gradient_flows_through_the_whole_sequence(cell):
     m_full = policy(obs).detach()
     m_alone = policy(obs[:1]).detach()
     torch.testing.assert_close(m_full[0], m_alone[0])
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
+@pytest.mark.parametrize("state_dependent_std", [False, True])
+@pytest.mark.parametrize("hidden", [(64, 64), ()])
+def test_fast_act_is_bit_identical_to_the_distribution(activation, state_dependent_std, hidden):
+    torch.manual_seed(1)
+    policy = GaussianMLP(17, 6, hidden=hidden, activation=activation,
+                         state_dependent_std=state_dependent_std)
+    obs, eps = 3 * torch.randn(64, 17), torch.randn(64, 6)
+    with torch.no_grad():
+        mean, log_std = policy.distribution(obs)
+        expected = mean + torch.exp(log_std) * eps
+        assert torch.equal(policy.act(obs, noise=eps), expected)
+        assert torch.equal(policy.act(obs, deterministic=True), mean)
+        g1, g2 = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+        drawn = mean + torch.exp(log_std) * torch.randn(mean.shape, generator=g2)
+        assert torch.equal(policy.act(obs, generator=g1), drawn)

@@ -118,8 +118,8 @@ def test_command_lines_work_or_fail_cleanly(argv):
         return  # files named at random; covered by the TOML test and test_resume.py
     try:
         config_from_args(args)
-    except ConfigError as exc:
-        assert str(exc)
+    except MjrlError as exc:  # ConfigError, or PluginError for a --task-file that is not
+        assert str(exc)       # one; the CLI prints either as one line, exit 2
 
 
 # --- task definitions -------------------------------------------------------------------

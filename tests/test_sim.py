@@ -197,3 +197,88 @@ def test_engines_agree_under_task_options():
             s = sim.step(np.full((4, 1), 0.5))
         out[engine] = s.qpos
     np.testing.assert_allclose(out["rollout"], out["batch"], atol=1e-12)
+
+
+def _sample_lanes(task, n, lanes, engine="rollout", noise=False, seed=3, horizon=40):
+    import torch
+
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+    from mjrl.rollout import sample
+
+    torch.manual_seed(0)
+    policy = GaussianMLP(task.obs_dim, task.act_dim, hidden=(16,), init_log_std=0.0)
+    norm = ObsNormalizer(task.obs_dim)
+    norm.update(np.random.default_rng(0).normal(size=(50, task.obs_dim)))
+    sim = BatchSim(task, n, nthread=2, lanes=lanes, engine=engine)
+    eps = torch.randn(horizon, n, task.act_dim, generator=torch.Generator().manual_seed(9))
+    kw = {"noise": eps} if noise else {"generator": torch.Generator().manual_seed(seed)}
+    traj = sample(policy, sim, norm, np.random.default_rng(seed), horizon=horizon, **kw)
+    return traj, sim
+
+
+@pytest.mark.parametrize("engine", ["rollout", "batch"])
+@pytest.mark.parametrize("name", ["hopper", "cartpole-swingup"])
+@pytest.mark.parametrize("noise", [False, True])
+def test_lanes_sample_the_same_episodes_bit_for_bit(engine, name, noise):
+    import torch
+
+    task = registry.make(name)
+    # lanes of 8 + 5 and 4 + 4 + 5 episodes (starting at multiples of 4 rows)
+    one, sim1 = _sample_lanes(task, 13, 1, engine, noise)
+    assert sim1.lanes == 1
+    for lanes in (2, 3):
+        many, sim = _sample_lanes(task, 13, lanes, engine, noise)
+        edges = [lo for lo, _, _ in sim.lane_sims()]
+        assert sim.lanes == lanes and edges == ([0, 8] if lanes == 2 else [0, 4, 8])
+        for k in ("obs", "raw_obs", "act", "cost", "mask", "terminated", "diverged", "final_obs"):
+            assert torch.equal(getattr(one, k), getattr(many, k)), k
+        np.testing.assert_array_equal(one.qpos, many.qpos)
+        np.testing.assert_array_equal(one.time, many.time)
+        # the batch continues from where the lanes stopped
+        np.testing.assert_array_equal(sim.state().qvel, sim1.state().qvel)
+        assert sim.step_index == sim1.step_index == 40
+    if name == "hopper":  # terminations happened, so the masks were exercised
+        assert one.terminated.any() and not one.mask.all()
+
+
+def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
+    import mjrl
+
+    task = registry.make("cartpole-swingup")
+    assert BatchSim(task, 8, nthread=2).lanes == 2
+    assert BatchSim(task, 7, nthread=2).lanes == 1  # lanes of at least 4 episodes
+    assert BatchSim(task, 1, nthread=2).lanes == 1
+    assert BatchSim(task, 8, nthread=1).lanes == 1
+    noisy = mjrl.with_options(task, obs_noise=0.1)
+    assert noisy.thread_safe is False and mjrl.with_options(task, obs="positions").thread_safe
+    assert BatchSim(noisy, 8, nthread=2).lanes == 1
+    with pytest.raises(ConfigError, match="thread_safe = False"):
+        BatchSim(noisy, 8, nthread=2, lanes=2)
+    with pytest.raises(ConfigError, match="lanes=9 is invalid"):
+        BatchSim(task, 8, nthread=2, lanes=9)
+
+
+def test_an_error_in_one_lane_stops_the_others():
+    from mjrl.errors import PluginError
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+    from mjrl.rollout import sample
+
+    base = registry.make("pendulum-swingup")
+
+    class Faulty(type(base)):
+        name = "faulty-pendulum"
+        xml = str(Path(inspect.getfile(type(base))).parent / base.xml)
+
+        def observe(self, state):  # the 5-episode lane fails at step 5
+            o = super().observe(state)
+            return o * np.nan if state.n == 5 and state.step == 5 else o
+
+    task = Faulty()
+    sim = BatchSim(task, 9, nthread=2, lanes=2)
+    with pytest.raises(PluginError, match="observe\\(\\) returned non-finite"):
+        sample(GaussianMLP(task.obs_dim, task.act_dim), sim, ObsNormalizer(task.obs_dim),
+               np.random.default_rng(0), horizon=2000)
+    (lo, hi, lane0), _ = sim.lane_sims()
+    assert (lo, hi) == (0, 4) and 5 <= lane0.step_index < 2000  # stopped early

@@ -28,7 +28,7 @@ episode by the batch engine) or whose time did not advance by the control step
 stepping an episode that warned) is flagged in ``diverged``. Its state is
 frozen at the last good value so it never poisons the rest of the batch.
 
-Lanes: with more than one simulator thread the batch is split into ``lanes``
+Lanes (rollout engine): with more than one simulator thread the batch is split into ``lanes``
 contiguous blocks of episodes, each a single-threaded BatchSim of its own.
 `mjrl.rollout.sample` drives every lane from its own Python thread (the
 simulator and torch release the GIL), so one lane's policy forward and
@@ -142,8 +142,9 @@ class BatchSim:
             task's model for every episode.
         engine: ``"rollout"`` or ``"batch"`` (see the module docstring).
         lanes: blocks of episodes sampled concurrently by `mjrl.rollout.sample`,
-            each on one thread; default: one per simulator thread, with at least
-            `MIN_LANE` episodes each, or 1 for a task with ``thread_safe = False``.
+            each on one thread; default (rollout engine): one per simulator
+            thread, with at least `MIN_LANE` episodes each; 1 for the batch engine
+            and for a task with ``thread_safe = False``.
     """
 
     _pool = _batch = _executor = _lane_sims = None
@@ -222,7 +223,9 @@ class BatchSim:
     def _lane_count(self, lanes: int | None) -> int:
         thread_safe = bool(getattr(self.task, "thread_safe", True))
         if lanes is None:  # lanes of at least MIN_LANE episodes (see MIN_LANE)
-            return max(1, min(self.nthread, self.n // MIN_LANE)) if thread_safe else 1
+            if not thread_safe or self.engine == "batch":
+                return 1  # batch: its own threads were faster than lanes (performance.md)
+            return max(1, min(self.nthread, self.n // MIN_LANE))
         lanes = int(lanes)
         if not 1 <= lanes <= self.n:
             raise ConfigError(f"BatchSim lanes={lanes} is invalid: use 1 to n={self.n} lanes")

@@ -250,6 +250,7 @@ def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
     assert BatchSim(task, 7, nthread=2).lanes == 1  # lanes of at least 4 episodes
     assert BatchSim(task, 1, nthread=2).lanes == 1
     assert BatchSim(task, 8, nthread=1).lanes == 1
+    assert BatchSim(task, 8, nthread=2, engine="batch").lanes == 1
     noisy = mjrl.with_options(task, obs_noise=0.1)
     assert noisy.thread_safe is False and mjrl.with_options(task, obs="positions").thread_safe
     assert BatchSim(noisy, 8, nthread=2).lanes == 1

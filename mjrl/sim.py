@@ -72,12 +72,15 @@ DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
-# Lanes start at multiples of this many episodes, and default lanes hold at
-# least this many: a smaller block is not worth a thread, and torch's CPU matrix
-# products round a block of rows the same way as inside the whole batch only
-# when it starts at a multiple of 4 rows (and has at least 4) -- so the policy's
-# actions match the unsplit batch bit for bit (tests/test_sim.py checks it).
+# Lanes start at multiples of this many episodes: torch's CPU matrix products
+# round a block of rows the same way as inside the whole batch only when it
+# starts at a multiple of 4 rows (and has at least 4), so the policy's actions
+# then match the unsplit batch bit for bit (tests/test_sim.py checks it).
 MIN_LANE = 4
+# Default lanes hold at least this many episodes: with fewer, each lane's fixed
+# Python cost per control step outweighs its physics, and one lane on the thread
+# pool was faster (N = 8: 0.83x, N = 16: 0.94x, N = 32: 1.01x, N = 64: 1.09x).
+DEFAULT_LANE_EPISODES = 16
 MAX_VALUE = 1e10  # mjMAXVAL: MuJoCo treats larger qpos/qvel as diverged
 
 
@@ -143,8 +146,8 @@ class BatchSim:
         engine: ``"rollout"`` or ``"batch"`` (see the module docstring).
         lanes: blocks of episodes sampled concurrently by `mjrl.rollout.sample`,
             each on one thread; default (rollout engine): one per simulator
-            thread, with at least `MIN_LANE` episodes each; 1 for the batch engine
-            and for a task with ``thread_safe = False``.
+            thread, with at least `DEFAULT_LANE_EPISODES` episodes each; 1 for
+            the batch engine and for a task with ``thread_safe = False``.
     """
 
     _pool = _batch = _executor = _lane_sims = None
@@ -222,10 +225,10 @@ class BatchSim:
 
     def _lane_count(self, lanes: int | None) -> int:
         thread_safe = bool(getattr(self.task, "thread_safe", True))
-        if lanes is None:  # lanes of at least MIN_LANE episodes (see MIN_LANE)
+        if lanes is None:  # lanes of at least DEFAULT_LANE_EPISODES episodes
             if not thread_safe or self.engine == "batch":
                 return 1  # batch: its own threads were faster than lanes (performance.md)
-            return max(1, min(self.nthread, self.n // MIN_LANE))
+            return max(1, min(self.nthread, self.n // DEFAULT_LANE_EPISODES))
         lanes = int(lanes)
         if not 1 <= lanes <= self.n:
             raise ConfigError(f"BatchSim lanes={lanes} is invalid: use 1 to n={self.n} lanes")

@@ -246,14 +246,14 @@ def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
     import mjrl
 
     task = registry.make("cartpole-swingup")
-    assert BatchSim(task, 8, nthread=2).lanes == 2
-    assert BatchSim(task, 7, nthread=2).lanes == 1  # lanes of at least 4 episodes
+    assert BatchSim(task, 64, nthread=2).lanes == 2
+    assert BatchSim(task, 31, nthread=2).lanes == 1  # lanes of at least 16 episodes
     assert BatchSim(task, 1, nthread=2).lanes == 1
-    assert BatchSim(task, 8, nthread=1).lanes == 1
-    assert BatchSim(task, 8, nthread=2, engine="batch").lanes == 1
+    assert BatchSim(task, 64, nthread=1).lanes == 1
+    assert BatchSim(task, 64, nthread=2, engine="batch").lanes == 1
     noisy = mjrl.with_options(task, obs_noise=0.1)
     assert noisy.thread_safe is False and mjrl.with_options(task, obs="positions").thread_safe
-    assert BatchSim(noisy, 8, nthread=2).lanes == 1
+    assert BatchSim(noisy, 64, nthread=2).lanes == 1
     with pytest.raises(ConfigError, match="thread_safe = False"):
         BatchSim(noisy, 8, nthread=2, lanes=2)
     with pytest.raises(ConfigError, match="lanes=9 is invalid"):

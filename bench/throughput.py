@@ -11,7 +11,9 @@ step = one control step, all frame-skip substeps included):
 3. EnvPool's synchronous C++ env (N envs, batch size N, T threads), if the
    optional ``bench`` extra is installed (``pip install -e ".[bench]"``);
 4. the physics limit: the single-thread rate of the bare model stepped
-   natively (one MjData, actions held for the frame skip), times T.
+   natively (one MjData, no Python in the loop), times T, on mjrl's own
+   workload (the episodes mjrl just sampled, replayed open loop); and, for
+   comparison, on one long random-action episode.
 
 Timings on a shared machine are noisy, so every repeat runs all methods back to
 back (in a rotating order) and the ratios are taken within a repeat; the table

@@ -36,7 +36,6 @@ terminated ones.
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 import torch
 from torch import nn
 
@@ -49,6 +48,8 @@ BASELINES = ("none", "time-mean", "linear", "mlp")
 
 def discounted_cumsum(x: torch.Tensor, discount: float) -> torch.Tensor:
     """y_h = sum_{j >= h} discount^(j - h) x_j along axis 0 (time), vectorized."""
+    import scipy.signal  # here, not at module level: importing it takes ~1.4 s
+
     arr = x.detach().double().numpy()[::-1]
     y = scipy.signal.lfilter([1.0], [1.0, -float(discount)], arr, axis=0)[::-1]
     return torch.from_numpy(np.array(y, order="C")).to(x.dtype)  # a copy: no negative strides

@@ -146,10 +146,12 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
 
     futures = [sim.lane_executor().submit(run_lane, *lane) for lane in lanes[1:]]
     try:
-        first = run_lane(*lanes[0])
-    finally:  # after an error or Ctrl-C too (run_lane set `stop`): no lane outlives the call
+        finals = [run_lane(*lanes[0])] + [f.result() for f in futures]
+    except BaseException:  # an error in a lane, or Ctrl-C: no lane outlives the call
+        stop.set()
         wait(futures)
-    final_o = np.concatenate([first] + [f.result() for f in futures])
+        raise
+    final_o = np.concatenate(finals)
     sim.gather_lanes()
     return buf.trajectories(final_o, sim.diverged.copy(), normalize)
 

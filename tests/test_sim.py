@@ -260,26 +260,39 @@ def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
         BatchSim(task, 8, nthread=2, lanes=9)
 
 
-def test_an_error_in_one_lane_stops_the_others():
+@pytest.mark.parametrize("where", ["worker lane", "calling thread's lane"])
+def test_an_error_in_one_lane_stops_the_others(where):
     from mjrl.errors import PluginError
     from mjrl.normalizer import ObsNormalizer
     from mjrl.policies import GaussianMLP
     from mjrl.rollout import sample
 
     base = registry.make("pendulum-swingup")
+    # lanes of 4 and 5 episodes; lane 0 runs on the calling thread
+    faulty_n, error = (5, PluginError) if where == "worker lane" else (4, KeyboardInterrupt)
 
     class Faulty(type(base)):
         name = "faulty-pendulum"
         xml = str(Path(inspect.getfile(type(base))).parent / base.xml)
 
-        def observe(self, state):  # the 5-episode lane fails at step 5
+        def observe(self, state):  # one lane fails at step 5
             o = super().observe(state)
-            return o * np.nan if state.n == 5 and state.step == 5 else o
+            if state.n == faulty_n and state.step == 5:
+                if error is KeyboardInterrupt:  # as Ctrl-C would, in the main thread
+                    raise KeyboardInterrupt
+                return o * np.nan
+            return o
 
     task = Faulty()
     sim = BatchSim(task, 9, nthread=2, lanes=2)
-    with pytest.raises(PluginError, match="observe\\(\\) returned non-finite"):
+    with pytest.raises(error):
         sample(GaussianMLP(task.obs_dim, task.act_dim), sim, ObsNormalizer(task.obs_dim),
                np.random.default_rng(0), horizon=2000)
-    (lo, hi, lane0), _ = sim.lane_sims()
-    assert (lo, hi) == (0, 4) and 5 <= lane0.step_index < 2000  # stopped early
+    (lo, hi, lane0), (_, _, lane1) = sim.lane_sims()
+    assert (lo, hi) == (0, 4)
+    other = lane0 if where == "worker lane" else lane1
+    assert other.step_index < 2000  # stopped early, and is no longer running
+    index = other.step_index
+    import time
+    time.sleep(0.05)
+    assert other.step_index == index

@@ -42,8 +42,17 @@ class TrainConfig:
     discount: float = _f(-1.0, "discount gamma in [0, 1]; -1 = the task's discount")
     seed: int = _f(0, "seed of every random number in the run")
     lr: float = _f(3e-3, "policy learning rate eta")
-    optimizer: str = _f("adam", "policy update rule: adam, or sgd (theta <- theta - eta g)",
-                        choices=("adam", "sgd"))
+    optimizer: str = _f("adam", "policy update rule: adam, sgd (theta <- theta - eta g), or "
+                        "npg (natural gradient: conjugate gradient on Fisher-vector products, "
+                        "step of KL npg_delta)", choices=("adam", "sgd", "npg"))
+    lr_schedule: str = _f("constant", "step-size schedule over the run's iterations: constant, "
+                          "linear (decays to 0 over the run) or cosine; scales lr "
+                          "(adam, sgd) or npg_delta (npg)",
+                          choices=("constant", "linear", "cosine"))
+    npg_delta: float = _f(0.05, "npg: the KL divergence between successive policies each "
+                          "step aims at (normalized step size)")
+    npg_cg_iters: int = _f(10, "npg: conjugate-gradient iterations solving F x = g")
+    npg_damping: float = _f(1e-4, "npg: damping lambda added to the Fisher, (F + lambda I) x = g")
     policy: str = _f("mlp", "policy class: mlp, linear, time-varying, open-loop, gru or lstm",
                      choices=("mlp", "linear", "time-varying", "open-loop", "gru", "lstm"))
     hidden: list = _f([64, 64], "policy hidden layer sizes (mlp, time-varying)", item=int)
@@ -115,6 +124,11 @@ class TrainConfig:
         need(not (self.policy == "open-loop" and self.state_dependent_std),
              "state_dependent_std", "an open-loop policy has no state; set it false")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
+        need(self.npg_delta > 0, "npg_delta", "the KL step size must be positive")
+        need(self.npg_cg_iters >= 1, "npg_cg_iters", "it must be at least 1")
+        need(self.npg_damping >= 0, "npg_damping", "it must be 0 or more")
+        need(not (self.optimizer == "npg" and self.max_grad_norm > 0), "max_grad_norm",
+             "npg bounds its step by npg_delta; set max_grad_norm = 0 with --optimizer npg")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
         need(self.workers >= 0, "workers", "it must be 0 (one per CPU) or positive")
         need(not self.address or self.backend == "ray", "address",

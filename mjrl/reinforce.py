@@ -12,6 +12,22 @@ with the action score g_theta = d/dtheta log pi. Two equivalent ways:
 whose autograd gradient is g (training). Cost is minimized:
 theta <- theta - eta g (`sgd_step`, or through a torch optimizer: SGD or Adam).
 A non-finite loss or gradient skips the update rather than poisoning theta.
+
+The natural policy gradient (`npg_update`, as in aravindr93/mjrl's NPG) steps
+along F^-1 g instead, with F the Fisher information of the policy,
+
+    F = E_tau_h[ E_{a ~ pi}[ g_theta g_theta^T ] ] = Hessian of KL(pi_old || pi_theta) at theta_old,
+
+x = (F + lambda I)^-1 g solved by conjugate gradient on Fisher-vector products
+(`fisher_vector_product`, by double backpropagation through the Gaussian KL
+`mean_kl`), and the step size from the KL bound delta:
+
+    theta <- theta - alpha x,    alpha = sqrt(2 delta / (g^T x)),
+
+so that the quadratic model of the KL, alpha^2 x^T F x / 2, equals delta.
+
+`step_size_factor` is the step-size schedule: the factor multiplying lr (or
+delta) at an iteration, constant, linear to 0 or cosine over the run.
 """
 
 from __future__ import annotations
@@ -37,13 +53,64 @@ def sgd_step(theta: torch.Tensor, g: torch.Tensor, lr: float) -> torch.Tensor:
     return theta - lr * g
 
 
-def make_optimizer(name: str, params, lr: float) -> torch.optim.Optimizer:
-    """"sgd" (theta <- theta - eta g, the notes' rule) or "adam"."""
+SCHEDULES = ("constant", "linear", "cosine")
+
+
+def step_size_factor(schedule: str, iteration: int, iterations: int) -> float:
+    """The factor on the step size of the update at 0-based ``iteration`` of ``iterations``.
+
+    constant: 1; linear: 1 - i / I (1 at the first update, 1/I at the last, 0 after
+    the run); cosine: (1 + cos(pi i / I)) / 2. A function of the iteration alone,
+    so a resumed run takes the same steps as an uninterrupted one.
+    """
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {SCHEDULES}, not {schedule!r}")
+    frac = min(max(iteration / iterations, 0.0), 1.0)
+    if schedule == "linear":
+        return 1.0 - frac
+    if schedule == "cosine":
+        return 0.5 * (1.0 + math.cos(math.pi * frac))
+    return 1.0
+
+
+class NaturalGradient:
+    """The npg "optimizer": its hyperparameters (no state carries across updates).
+
+    Stands where a torch optimizer does in the training loop; `npg_update` does
+    the step. ``delta`` is the KL step size (scheduled by `set_step_size`).
+    """
+
+    def __init__(self, params, delta: float, cg_iters: int = 10, damping: float = 1e-4):
+        self.params = list(params)
+        self.delta, self.cg_iters, self.damping = float(delta), int(cg_iters), float(damping)
+
+    def state_dict(self) -> dict:
+        return {"delta": self.delta, "cg_iters": self.cg_iters, "damping": self.damping}
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.delta = float(sd["delta"])
+        self.cg_iters, self.damping = int(sd["cg_iters"]), float(sd["damping"])
+
+
+def make_optimizer(name: str, params, lr: float, *, npg_delta: float = 0.05,
+                   npg_cg_iters: int = 10, npg_damping: float = 1e-4):
+    """"sgd" (theta <- theta - eta g, the notes' rule), "adam", or "npg" (`NaturalGradient`)."""
     if name == "sgd":
         return torch.optim.SGD(params, lr=lr)
     if name == "adam":
         return torch.optim.Adam(params, lr=lr)
-    raise ValueError(f"optimizer must be 'sgd' or 'adam', not {name!r}")
+    if name == "npg":
+        return NaturalGradient(params, npg_delta, npg_cg_iters, npg_damping)
+    raise ValueError(f"optimizer must be 'sgd', 'adam' or 'npg', not {name!r}")
+
+
+def set_step_size(optimizer, value: float) -> None:
+    """Set the step size: lr of a torch optimizer, delta of `NaturalGradient`."""
+    if isinstance(optimizer, NaturalGradient):
+        optimizer.delta = float(value)
+    else:
+        for group in optimizer.param_groups:
+            group["lr"] = float(value)
 
 
 def surrogate(policy, traj: Trajectories, advantages: torch.Tensor) -> torch.Tensor:
@@ -73,3 +140,96 @@ def update(policy, optimizer: torch.optim.Optimizer, traj: Trajectories,
         torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
     optimizer.step()
     return {"loss": loss_value, "grad_norm": grad_norm, "skipped": False}
+
+
+# -- the natural policy gradient ------------------------------------------------------
+
+def _flat(tensors, params) -> torch.Tensor:
+    return torch.cat([(torch.zeros_like(p) if t is None else t).reshape(-1)
+                      for t, p in zip(tensors, params, strict=True)])
+
+
+def mean_kl(policy, obs: torch.Tensor, mask: torch.Tensor, old_mean: torch.Tensor,
+            old_log_std: torch.Tensor) -> torch.Tensor:
+    """Mean over unmasked steps of KL(pi_old(. | tau_h) || pi_theta(. | tau_h)).
+
+    Diagonal Gaussians, per action dimension:
+        log s - log s_old + (s_old^2 + (m_old - m)^2) / (2 s^2) - 1/2.
+    ``obs`` ``[H, N, obs_dim]`` time-major (or any batch for memoryless policies);
+    ``mask`` its leading shape.
+    """
+    mean, log_std = policy.distribution(obs)
+    log_std, old_log_std = log_std.expand_as(mean), old_log_std.expand_as(mean)
+    kl = (log_std - old_log_std
+          + (torch.exp(2 * old_log_std) + (old_mean - mean).pow(2)) / (2 * torch.exp(2 * log_std))
+          - 0.5).sum(-1)
+    return (kl * mask).sum() / mask.sum().clamp_min(1)
+
+
+def fisher_vector_product(policy, obs: torch.Tensor, mask: torch.Tensor,
+                          damping: float = 0.0):
+    """v -> (F + damping I) v at the current parameters, F the mean Fisher over ``obs``.
+
+    F is the Hessian of `mean_kl` at theta = theta_old (the gradient there is 0,
+    the Hessian of a KL at its minimum is the Fisher information), so F v is one
+    more backward pass through the gradient of the KL: d/dtheta (grad KL . v).
+    """
+    params = [p for p in policy.parameters() if p.requires_grad]
+    with torch.no_grad():
+        old_mean, old_log_std = policy.distribution(obs)
+    kl = mean_kl(policy, obs, mask, old_mean, old_log_std)
+    grad_kl = _flat(torch.autograd.grad(kl, params, create_graph=True, allow_unused=True),
+                    params)
+
+    def fvp(v: torch.Tensor) -> torch.Tensor:
+        hv = torch.autograd.grad(grad_kl @ v, params, retain_graph=True, allow_unused=True)
+        return _flat(hv, params) + damping * v
+
+    return fvp
+
+
+def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
+    """Solve A x = b for symmetric positive-definite A given only v -> A v (``iters`` steps)."""
+    x = torch.zeros_like(b)
+    r, p = b.clone(), b.clone()
+    rr = r @ r
+    for _ in range(iters):
+        if rr <= tol:
+            break
+        Ap = matvec(p)
+        alpha = rr / (p @ Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        rr_new = r @ r
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+def npg_update(policy, optimizer: NaturalGradient, traj: Trajectories,
+               advantages: torch.Tensor) -> dict:
+    """One natural-gradient step of KL ``optimizer.delta``. Returns loss, grad norm,
+    skipped, and the KL between the old and new policy measured after the step."""
+    params = [p for p in policy.parameters() if p.requires_grad]
+    loss = surrogate(policy, traj, advantages)
+    g = _flat(torch.autograd.grad(loss, params, allow_unused=True), params).detach()
+    loss_value, grad_norm = loss.item(), float(torch.linalg.vector_norm(g))
+    out = {"loss": loss_value, "grad_norm": grad_norm, "skipped": True, "kl": float("nan")}
+    if not (math.isfinite(loss_value) and math.isfinite(grad_norm)):
+        return out
+    mask = traj.mask
+    with torch.no_grad():
+        old_mean, old_log_std = policy.distribution(traj.obs)
+    fvp = fisher_vector_product(policy, traj.obs, mask, optimizer.damping)
+    x = conjugate_gradient(fvp, g, optimizer.cg_iters)
+    gx = float(g @ x)
+    if not math.isfinite(gx):
+        return out
+    if gx <= 0.0:  # a zero gradient (F is positive semi-definite): nothing to step along
+        return {**out, "skipped": False, "kl": 0.0}
+    alpha = math.sqrt(2.0 * optimizer.delta / gx)
+    with torch.no_grad():
+        theta = torch.nn.utils.parameters_to_vector(params)
+        torch.nn.utils.vector_to_parameters(theta - alpha * x, params)
+        kl = float(mean_kl(policy, traj.obs, mask, old_mean, old_log_std))
+    return {**out, "skipped": False, "kl": kl}

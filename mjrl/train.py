@@ -58,7 +58,14 @@ from mjrl.errors import (
 from mjrl.estimators import Baseline, explained_variance, make_baseline, normalize, psi
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianPolicy, make_policy
-from mjrl.reinforce import make_optimizer, update
+from mjrl.reinforce import (
+    NaturalGradient,
+    make_optimizer,
+    npg_update,
+    set_step_size,
+    step_size_factor,
+    update,
+)
 from mjrl.rollout import sample
 from mjrl.samplers import make_sampler
 from mjrl.seeding import EpisodeSeeds
@@ -74,7 +81,7 @@ class Learner:
     policy: GaussianPolicy
     baseline: Baseline
     normalizer: ObsNormalizer
-    optimizer: torch.optim.Optimizer
+    optimizer: torch.optim.Optimizer | NaturalGradient
     rng: np.random.Generator  # initial states
     action_gen: torch.Generator  # action noise
     fit_gen: torch.Generator  # baseline minibatches
@@ -168,7 +175,9 @@ def build(config: TrainConfig) -> Learner:
                              epochs=config.baseline_epochs, reg=config.baseline_reg,
                              generator=fit_gen)
     normalizer = ObsNormalizer(task.obs_dim, enabled=config.normalize_obs)
-    optimizer = make_optimizer(config.optimizer, policy.parameters(), config.lr)
+    optimizer = make_optimizer(config.optimizer, policy.parameters(), config.lr,
+                               npg_delta=config.npg_delta, npg_cg_iters=config.npg_cg_iters,
+                               npg_damping=config.npg_damping)
     return Learner(config, task, policy, baseline, normalizer, optimizer,
                    np.random.default_rng(seeds[1]), gen(seeds[2]), fit_gen)
 
@@ -215,7 +224,15 @@ def iteration_step(learner: Learner, sampler) -> dict:
                   baseline=baseline, gae_lambda=cfg.gae_lambda, terminated=traj.terminated)
     if cfg.normalize_advantages and cfg.estimator == "advantage":
         weights = normalize(weights, traj.mask)
-    stats = update(learner.policy, learner.optimizer, traj, weights, cfg.max_grad_norm or None)
+    # The scheduled step size of this update: lr (adam, sgd) or the KL delta (npg).
+    step_size = (cfg.npg_delta if cfg.optimizer == "npg" else cfg.lr) * step_size_factor(
+        cfg.lr_schedule, learner.iteration, cfg.iterations)
+    set_step_size(learner.optimizer, step_size)
+    if cfg.optimizer == "npg":
+        stats = npg_update(learner.policy, learner.optimizer, traj, weights)
+    else:
+        stats = update(learner.policy, learner.optimizer, traj, weights,
+                       cfg.max_grad_norm or None)
     ctg = learner.baseline.targets(traj)
     ev = explained_variance(baseline, ctg, traj.mask)
     if not stats["skipped"]:  # a batch with a non-finite gradient teaches nothing
@@ -236,6 +253,8 @@ def iteration_step(learner: Learner, sampler) -> dict:
         "terminated": int(traj.terminated.sum()),
         "loss": stats["loss"],
         "grad_norm": stats["grad_norm"],
+        "step_size": step_size,
+        **({"kl": stats["kl"]} if "kl" in stats else {}),
         "skipped_update": stats["skipped"],
         "log_std_mean": learner.policy.mean_log_std(traj.obs),
         "explained_variance": ev,
@@ -628,6 +647,11 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
             "you may change: " + ", ".join("--" + k.replace("_", "-") for k in RESUMABLE)
         )
     cfg.validate()
+    if cfg.lr_schedule != "constant" and cfg.iterations != saved.iterations:
+        raise ConfigError(
+            f"cannot change iterations ({saved.iterations} -> {cfg.iterations}) when resuming "
+            f"{run_dir}: its lr_schedule {cfg.lr_schedule!r} spreads the step sizes over "
+            f"{saved.iterations} iterations; resume without --iterations, or start a new run")
     done = int(payload.get("iteration", 0))
     if cfg.iterations < done:
         raise ConfigError(f"iterations = {cfg.iterations} is fewer than the {done} iterations "

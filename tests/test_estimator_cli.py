@@ -59,6 +59,10 @@ def test_every_policy_trains_and_its_checkpoint_reloads(policy, tmp_path):
     dict(estimator="advantage", baseline="mlp", gae_lambda=0.95),
     dict(estimator="advantage", baseline="linear", gae_lambda=0.0, normalize_advantages=False),
     dict(optimizer="sgd", lr=1e-3),
+    dict(optimizer="sgd", lr=1e-3, lr_schedule="cosine"),
+    dict(optimizer="npg", npg_delta=0.01, lr_schedule="linear"),
+    dict(optimizer="npg", policy="gru", baseline="linear", gae_lambda=0.9),
+    dict(optimizer="npg", policy="open-loop", normalize_advantages=False),
     dict(state_dependent_std=True, min_log_std=-3.0, max_log_std=1.0),
 ])
 def test_estimator_options_train_end_to_end(overrides, tmp_path):
@@ -152,3 +156,7 @@ def test_cli_bad_choices_are_one_line_exit_2(capsys):
     assert len(err.strip().splitlines()) == 1 and "gae_lambda" in err
     assert main(["train", "--policy", "transformer"]) == 2
     assert "open-loop" in capsys.readouterr().err
+    assert main(["train", "--lr-schedule", "step"]) == 2
+    assert "cosine" in capsys.readouterr().err
+    assert main(["train", "--optimizer", "npg", "--max-grad-norm", "1"]) == 2
+    assert "npg_delta" in capsys.readouterr().err

@@ -145,6 +145,26 @@ def test_resume_may_raise_iterations_and_stays_exact(tmp_path):
     assert_same_run(tmp_path / "straight", tmp_path / "resumed")
 
 
+@pytest.mark.parametrize("rule", [dict(optimizer="adam", lr_schedule="linear"),
+                                  dict(optimizer="npg", lr_schedule="cosine", npg_delta=0.02)])
+def test_scheduled_and_natural_gradient_runs_resume_bit_identical(rule, tmp_path):
+    cfg = tiny(iterations=4, checkpoint_every=2, gae_lambda=0.95, **rule)
+    train(cfg, tmp_path / "straight", progress=False)
+
+    class Crash(Callback):  # dies in iteration 3, after the checkpoint of iteration 2
+        def on_iteration(self, trainer, metrics):
+            if metrics["iteration"] == 3:
+                raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "resumed", progress=False, callbacks=[Crash()])
+    assert checkpoint_iteration(tmp_path / "resumed") == 2
+    result = resume(tmp_path / "resumed", progress=False)
+    assert [m["iteration"] for m in result.metrics] == [1, 2, 3, 4]
+    assert result.metrics[-1]["step_size"] < result.metrics[0]["step_size"]
+    assert_same_run(tmp_path / "straight", tmp_path / "resumed")
+
+
 def test_checkpoint_holds_everything_needed_to_continue(tmp_path):
     train(tiny(), tmp_path / "run", progress=False)
     payload = checkpoint.load(tmp_path / "run")

@@ -34,15 +34,19 @@ def random_config(rng: np.random.Generator, seed: int) -> TrainConfig:
     def sizes():
         return [int(h) for h in rng.integers(1, 17, size=rng.integers(0, 3))]
 
+    optimizer = str(rng.choice(["adam", "sgd", "npg"]))
     return TrainConfig(
         task=str(rng.choice(["pendulum-swingup", "cartpole-swingup"])),
+        optimizer=optimizer, lr_schedule=str(rng.choice(["constant", "linear", "cosine"])),
+        npg_delta=float(10 ** rng.uniform(-3, -0.5)), npg_cg_iters=int(rng.integers(1, 12)),
         iterations=int(rng.integers(1, 5)), batch_episodes=int(rng.integers(1, 9)),
         horizon=int(rng.integers(1, 40)), discount=float(rng.choice([-1.0, 0.0, 0.7, 1.0])),
         seed=seed, lr=float(10 ** rng.uniform(-4, -1)), hidden=sizes(),
         activation=str(rng.choice(["tanh", "relu", "elu"])),
         init_log_std=float(rng.uniform(-2, 0.5)), normalize_obs=bool(rng.integers(2)),
         normalize_advantages=bool(rng.integers(2)),
-        max_grad_norm=float(rng.choice([0.0, 0.5, 10.0])), baseline_hidden=sizes(),
+        max_grad_norm=0.0 if optimizer == "npg" else float(rng.choice([0.0, 0.5, 10.0])),
+        baseline_hidden=sizes(),
         baseline_lr=float(10 ** rng.uniform(-4, -2)), baseline_epochs=int(rng.integers(0, 4)),
         threads=int(rng.integers(1, 3)), eval_episodes=int(rng.integers(1, 4)),
         record_episodes=int(rng.choice([0, 0, 0, 1])), checkpoint_every=int(rng.integers(1, 4)),

@@ -1,10 +1,10 @@
 """Learning quality: train tasks for a budget over seeds; a results table and curves.
 
 For every task and seed, trains with the task's tuned defaults (``tasks/<task>.toml``,
-as ``mjrl train <task>`` does), the iteration count set from the env-step budget
-(``ceil(env_steps / (batch_episodes x horizon))``; episodes that terminate early
-make a run use fewer steps). Before training and at ``--curve-points`` evenly spaced
-iterations the deterministic policy (mean action) is evaluated on ``--eval-episodes``
+as ``mjrl train <task>`` does) for an env-step budget (``max_env_steps``: a run stops
+at the iteration that reaches it, so tasks whose episodes terminate early get their
+full budget too). Before training and each time another 1/``--curve-points`` of the
+budget is used, the deterministic policy (mean action) is evaluated on ``--eval-episodes``
 fixed initial states (seed 12345, as ``mjrl eval``); the last evaluation is the
 final score. Evaluation draws from its own generators, so it does not change the run.
 
@@ -67,14 +67,18 @@ def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: b
     overrides = dict(kv.split("=", 1) for kv in args.set)
     cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
                    record_episodes=1 if record else 0, threads=args.threads, **overrides)
-    horizon = cfg.horizon or build(cfg).task.horizon
-    iterations = max(1, math.ceil(env_steps / (cfg.batch_episodes * horizon)))
-    cfg = cfg.with_overrides({"iterations": iterations}).validate()
-    every = max(1, iterations // max(1, args.curve_points))
-    curve = []
+    # The budget is in env steps (max_env_steps); episodes that terminate early
+    # take fewer steps per iteration, so the iteration count is only a bound
+    # (every episode takes at least one step).
+    iterations = max(1, math.ceil(env_steps / cfg.batch_episodes))
+    cfg = cfg.with_overrides({"iterations": iterations, "max_env_steps": env_steps}).validate()
+    marks = [env_steps * k / max(1, args.curve_points) for k in range(1, args.curve_points + 1)]
+    curve, eval_seconds = [], [0.0]
 
     def point(learner, steps):
+        t = time.perf_counter()
         traj = evaluate(learner, args.eval_episodes, threads=args.threads or None)
+        eval_seconds[0] += time.perf_counter() - t
         cost = traj.episode_cost.double().numpy()
         score = learner.task.benchmark_score(cost, traj.mask.sum(0).numpy())
         curve.append({"env_steps": int(steps), "iteration": learner.iteration,
@@ -83,15 +87,20 @@ def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: b
 
     class Curve(Callback):
         def on_iteration(self, trainer, metrics):
-            it = trainer.learner.iteration
-            if it % every == 0 or it == iterations:
+            if marks and trainer.env_steps >= marks[0]:  # the last mark is the budget
+                while marks and trainer.env_steps >= marks[0]:
+                    marks.pop(0)
                 point(trainer.learner, trainer.env_steps)
 
     point(build(cfg), 0)  # the same initial policy the run starts from (same seed)
+    eval_seconds[0] = 0.0
     t0 = time.perf_counter()
     result = train(cfg, run_dir, overwrite=True, progress=False, callbacks=[Curve()])
     wall = time.perf_counter() - t0
-    train_wall = result.metrics[-1]["wall_seconds"]
+    if curve[-1]["iteration"] != result.learner.iteration:  # stopped by --iterations
+        point(result.learner, result.metrics[-1]["env_steps"])
+    # training alone: the curve's evaluations ran inside the training loop's clock
+    train_wall = result.metrics[-1]["wall_seconds"] - eval_seconds[0]
     return {"task": task, "seed": seed, "config": cfg.__dict__, "curve": curve,
             "env_steps": result.metrics[-1]["env_steps"], "train_seconds": train_wall,
             "wall_seconds": wall, "benchmark": result.learner.task.benchmark,

@@ -37,6 +37,9 @@ class TrainConfig:
                             "actuator_failure=0.5, process_noise=0.1, randomize.mass=0.2",
                             item=str)
     iterations: int = _f(150, "number of policy-gradient iterations")
+    max_env_steps: int = _f(0, "also stop once this many env steps have been sampled (the "
+                            "iteration that reaches it completes); 0 = no step budget. With "
+                            "a budget, lr_schedule runs over the steps, not the iterations")
     batch_episodes: int = _f(64, "episodes N sampled per iteration")
     horizon: int = _f(0, "control steps H per episode; 0 = the task's horizon")
     discount: float = _f(-1.0, "discount gamma in [0, 1]; -1 = the task's discount")
@@ -104,6 +107,7 @@ class TrainConfig:
             if isinstance(getattr(self, f.name), float):
                 need(math.isfinite(getattr(self, f.name)), f.name, "it must be a finite number")
         need(self.iterations >= 1, "iterations", "it must be at least 1")
+        need(self.max_env_steps >= 0, "max_env_steps", "it must be 0 (no budget) or more")
         need(self.batch_episodes >= 1, "batch_episodes", "it must be at least 1")
         need(self.horizon >= 0, "horizon", "it must be at least 1 (or 0 for the task's)")
         need(self.discount == -1.0 or 0.0 <= self.discount <= 1.0, "discount",

@@ -119,8 +119,14 @@ def surrogate(policy, traj: Trajectories, advantages: torch.Tensor) -> torch.Ten
     ``traj.obs`` is time-major from h = 0, so time-indexed and recurrent
     policies see each episode's whole history (the gradient flows through it).
     """
-    logp = policy.log_prob(traj.obs, traj.act)  # [H, N]
-    return (traj.mask * advantages.detach() * logp).sum(0).mean()
+    # Masked steps are zeroed in the inputs, not only in the product: an action
+    # that was not finite (its episode was flagged diverged there) would make
+    # 0 * log pi = NaN, and where() alone would still pass NaN gradients back.
+    running = traj.mask > 0
+    act = torch.where(running.unsqueeze(-1), traj.act, torch.zeros_like(traj.act))
+    logp = policy.log_prob(traj.obs, act)  # [H, N]
+    weighted = torch.where(running, advantages.detach() * logp, torch.zeros_like(logp))
+    return weighted.sum(0).mean()
 
 
 def update(policy, optimizer: torch.optim.Optimizer, traj: Trajectories,

@@ -206,11 +206,13 @@ def load_learner(path: str | Path) -> Learner:
     return learner
 
 
-def iteration_step(learner: Learner, sampler) -> dict:
+def iteration_step(learner: Learner, sampler, env_steps: int = 0) -> dict:
     """One REINFORCE iteration; returns its metrics.
 
     ``sampler`` is a `mjrl.samplers` sampler (local or Ray); episode e of this
     iteration is seeded by (seed, iteration, e), whichever backend samples it.
+    ``env_steps``: the steps sampled before this iteration (for a step budget's
+    schedule, ``max_env_steps``).
     """
     cfg = learner.config
     t0 = time.perf_counter()
@@ -225,8 +227,12 @@ def iteration_step(learner: Learner, sampler) -> dict:
     if cfg.normalize_advantages and cfg.estimator == "advantage":
         weights = normalize(weights, traj.mask)
     # The scheduled step size of this update: lr (adam, sgd) or the KL delta (npg).
+    # With a step budget the schedule runs over the steps (episodes that terminate
+    # early make the iteration count unknown in advance).
+    done, total = ((env_steps, cfg.max_env_steps) if cfg.max_env_steps
+                   else (learner.iteration, cfg.iterations))
     step_size = (cfg.npg_delta if cfg.optimizer == "npg" else cfg.lr) * step_size_factor(
-        cfg.lr_schedule, learner.iteration, cfg.iterations)
+        cfg.lr_schedule, done, total)
     set_step_size(learner.optimizer, step_size)
     if cfg.optimizer == "npg":
         stats = npg_update(learner.policy, learner.optimizer, traj, weights)
@@ -520,7 +526,8 @@ class Trainer:
             bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
             try:
                 self.log.open()
-                while learner.iteration < cfg.iterations and self.stop_signal is None:
+                while learner.iteration < cfg.iterations and self.stop_signal is None \
+                        and not (cfg.max_env_steps and self.env_steps >= cfg.max_env_steps):
                     self._iterate(sim, bar)
                 self.save_checkpoint()
                 if self.stop_signal is not None:
@@ -543,7 +550,7 @@ class Trainer:
 
     def _iterate(self, sim, bar) -> None:
         cfg, learner = self.config, self.learner
-        m = iteration_step(learner, sim)
+        m = iteration_step(learner, sim, self.env_steps)
         self.env_steps += m["env_steps_iter"]
         m["env_steps"] = self.env_steps
         m["wall_seconds"] = self.wall_offset + time.perf_counter() - self._t_start

@@ -17,7 +17,7 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
             "--set", "batch_episodes=4", "--set", "horizon=20", "--set", "record_every=0"]
     runs = learning.main(argv)
     assert set(runs) == {"pendulum-swingup", "dmc-pendulum-swingup"}
-    # iterations = ceil(budget / (4 x 20)): 2 and 4; curve = initial + every iteration
+    # 4 x 20 = 80 steps per iteration, budgets 160 and 320; curve points every half budget
     assert [len(r["curve"]) for r in runs["pendulum-swingup"]] == [3, 3]
     assert [p["env_steps"] for p in runs["pendulum-swingup"][0]["curve"]] == [0, 80, 160]
     assert runs["dmc-pendulum-swingup"][0]["curve"][-1]["env_steps"] == 320
@@ -39,4 +39,6 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
     assert saved["runs"]["pendulum-swingup"][1]["seed"] == 1
     # the saved run config records the tuned defaults overridden by --set
     cfg = saved["runs"]["pendulum-swingup"][0]["config"]
-    assert cfg["batch_episodes"] == 4 and cfg["iterations"] == 2
+    # the budget is a step budget: iterations only bound it (>= 1 step per episode)
+    assert cfg["batch_episodes"] == 4 and cfg["max_env_steps"] == 160
+    assert cfg["iterations"] == 40

@@ -50,6 +50,28 @@ def test_linear_schedule_sets_the_adam_learning_rate_each_iteration(tmp_path):
     assert result.learner.optimizer.param_groups[0]["lr"] == pytest.approx(0.0025)
 
 
+def test_a_step_budget_stops_the_run_and_carries_the_schedule(tmp_path):
+    # 8 episodes x 40 steps = 320 steps per iteration; a budget of 700 needs 3
+    result = train(small(lr=0.01, lr_schedule="linear", iterations=50, max_env_steps=700),
+                   tmp_path / "run", progress=False)
+    assert [m["env_steps"] for m in result.metrics] == [320, 640, 960]
+    # the schedule runs over the budget: 1 - steps before the update / 700
+    assert [m["step_size"] for m in result.metrics] == pytest.approx(
+        [0.01, 0.01 * (1 - 320 / 700), 0.01 * (1 - 640 / 700)])
+    with pytest.raises(ConfigError, match="max_env_steps"):
+        small(max_env_steps=-1).validate()
+
+
+def test_a_step_budget_gives_terminating_tasks_their_steps(tmp_path):
+    # hopper episodes of a random policy fall within about 20-100 steps
+    result = train(TrainConfig(task="hopper", iterations=1000, batch_episodes=4, threads=1,
+                               max_env_steps=1500, eval_episodes=1, record_episodes=0),
+                   tmp_path / "run", progress=False)
+    m = result.metrics
+    assert m[-1]["terminated"] > 0 and m[-1]["episode_length"] < 1000
+    assert m[-1]["env_steps"] >= 1500 > m[-2]["env_steps"]
+
+
 def test_schedule_changes_the_run(tmp_path):
     a = train(small(lr=0.01), tmp_path / "a", progress=False)
     b = train(small(lr=0.01, lr_schedule="cosine"), tmp_path / "b", progress=False)
@@ -214,3 +236,33 @@ def test_npg_trains_with_the_value_baseline_gae_and_a_schedule(tmp_path):
     assert float(np.median(ratios)) == pytest.approx(1.0, abs=0.3), ratios
     assert ms[-1]["explained_variance"] > 0  # the baseline is fit alongside
     assert make_optimizer("npg", [], 0.1, npg_delta=0.02).state_dict()["delta"] == 0.02
+
+
+def test_a_nonfinite_action_at_a_masked_step_does_not_poison_the_update():
+    from mjrl.reinforce import surrogate
+    from mjrl.rollout import Trajectories
+
+    torch.manual_seed(0)
+    policy = GaussianMLP(3, 2, hidden=(8,))
+    H, N = 5, 4
+    obs, act = torch.randn(H, N, 3), torch.randn(H, N, 2)
+    mask = torch.ones(H, N)
+    mask[3:, 1] = 0.0  # episode 1 diverged at step 3: its action there was NaN
+    adv = torch.randn(H, N)
+
+    def traj(a):
+        return Trajectories(obs=obs, raw_obs=obs, act=a, cost=torch.zeros(H, N), mask=mask,
+                            terminated=torch.zeros(N, dtype=torch.bool),
+                            diverged=torch.tensor([False, True, False, False]),
+                            final_obs=obs[-1], qpos=None, time=np.zeros((H + 1, N)))
+
+    bad = act.clone()
+    bad[3, 1] = float("nan")
+    bad[4, 1] = float("inf")
+    params = list(policy.parameters())
+    clean_loss = surrogate(policy, traj(act), adv)
+    loss = surrogate(policy, traj(bad), adv)
+    assert torch.isfinite(loss) and torch.equal(loss, clean_loss)
+    for g, g0 in zip(torch.autograd.grad(loss, params),
+                     torch.autograd.grad(clean_loss, params), strict=True):
+        assert torch.isfinite(g).all() and torch.allclose(g, g0)

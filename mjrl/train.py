@@ -523,7 +523,11 @@ class Trainer:
         self._t_start = time.perf_counter()
         with self._signals():
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
-            bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
+            if cfg.max_env_steps:  # a step budget: the bar counts env steps
+                bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,
+                                unit="step")
+            else:
+                bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
             try:
                 self.log.open()
                 while learner.iteration < cfg.iterations and self.stop_signal is None \
@@ -558,7 +562,8 @@ class Trainer:
         self.metrics.append(m)
         self.log.append(m)
         bar.set_postfix_str(_postfix(self.metrics), refresh=False)
-        bar.update(1)
+        bar.update(min(m["env_steps_iter"], max(0, cfg.max_env_steps - bar.n))
+                   if cfg.max_env_steps else 1)
         for cb in self.callbacks:
             cb.on_iteration(self, m)
         if m["skipped_update"]:
@@ -675,11 +680,11 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
                    counters=counters).run()
 
 
-def _progress(total: int, enabled: bool, initial: int = 0):
+def _progress(total: int, enabled: bool, initial: int = 0, unit: str = "it"):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, desc="train", unit="it", disable=not enabled,
-                dynamic_ncols=True)
+    return tqdm(total=total, initial=min(initial, total), desc="train", unit=unit,
+                disable=not enabled, dynamic_ncols=True, unit_scale=unit == "step")
 
 
 def _postfix(metrics: list[dict]) -> str:

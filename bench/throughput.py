@@ -137,7 +137,31 @@ def _policy_actions(policy, obs: np.ndarray) -> np.ndarray:
         return policy.act(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
 
 
-class GymSync:
+class _PolicyInTheLoop:
+    """A vector env stepped with the policy's actions; subclasses set ``env``, ``n``,
+    ``policy`` and ``obs`` and call `_calibrate`."""
+
+    def _calibrate(self, seconds: float) -> None:
+        self.steps = 5
+        rate = self.run()
+        self.steps = int(np.clip(rate * seconds / self.n, 5, 100000))
+
+    def _actions(self, obs) -> np.ndarray:
+        return _policy_actions(self.policy, obs)
+
+    def run(self) -> float:
+        t = time.perf_counter()
+        obs = self.obs
+        for _ in range(self.steps):
+            obs, _, _, _, _ = self.env.step(self._actions(obs))
+        self.obs = obs
+        return self.n * self.steps / (time.perf_counter() - t)
+
+    def close(self):
+        self.env.close()
+
+
+class GymSync(_PolicyInTheLoop):
     """gymnasium SyncVectorEnv, the policy in the loop."""
 
     def __init__(self, task, gym_id, n, seconds=1.0):
@@ -147,21 +171,10 @@ class GymSync:
         self.env = gym.vector.SyncVectorEnv([lambda: gym.make(gym_id) for _ in range(n)])
         self.policy = make_policy(task)
         self.obs, _ = self.env.reset(seed=0)
-        self.steps = 5
-        rate = self.run()
-        self.steps = int(np.clip(rate * seconds / n, 5, 100000))
+        self._calibrate(seconds)
 
-    def run(self) -> float:
-        t = time.perf_counter()
-        obs = self.obs
-        for _ in range(self.steps):
-            a = _policy_actions(self.policy, obs).astype(np.float64)
-            obs, _, _, _, _ = self.env.step(a)
-        self.obs = obs
-        return self.n * self.steps / (time.perf_counter() - t)
-
-    def close(self):
-        self.env.close()
+    def _actions(self, obs) -> np.ndarray:
+        return _policy_actions(self.policy, obs).astype(np.float64)
 
 
 def envpool_status() -> tuple[bool, str]:
@@ -172,7 +185,7 @@ def envpool_status() -> tuple[bool, str]:
     return True, f"EnvPool {getattr(envpool, '__version__', '?')}"
 
 
-class EnvPoolSync:
+class EnvPoolSync(_PolicyInTheLoop):
     """EnvPool's synchronous mode (batch_size = num_envs), the policy in the loop."""
 
     def __init__(self, task, gym_id, n, threads, seconds=1.0):
@@ -183,20 +196,7 @@ class EnvPoolSync:
                                 num_threads=threads, seed=0)
         self.policy = make_policy(task)
         self.obs, _ = self.env.reset()
-        self.steps = 5
-        rate = self.run()
-        self.steps = int(np.clip(rate * seconds / n, 5, 100000))
-
-    def run(self) -> float:
-        t = time.perf_counter()
-        obs = self.obs
-        for _ in range(self.steps):
-            obs, _, _, _, _ = self.env.step(_policy_actions(self.policy, obs))
-        self.obs = obs
-        return self.n * self.steps / (time.perf_counter() - t)
-
-    def close(self):
-        self.env.close()
+        self._calibrate(seconds)
 
 
 class PhysicsLimit:
@@ -208,33 +208,41 @@ class PhysicsLimit:
     """
 
     def __init__(self, task, seconds=1.0):
-        self.task, m = task, task.model
-        self.data = mujoco.MjData(m)
+        self.task = task
+        self.data = mujoco.MjData(task.model)
         self.rng = np.random.default_rng(0)
-        self.nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self.steps = 20
         rate = self.run()
         self.steps = int(np.clip(rate * seconds, 20, 10**6))
 
     def run(self) -> float:
         task, m = self.task, self.task.model
-        fs, H = task.frame_skip, self.steps
+        H = self.steps
         state = task.initial_batch(self.rng, 1)
-        x0 = np.zeros((1, self.nstate))
-        x0[0, 1:1 + m.nq], x0[0, 1 + m.nq:1 + m.nq + m.nv] = state.qpos[0], state.qvel[0]
-        act = self.rng.normal(0.0, np.exp(-0.5), (1, H, 1, m.nu))
-        control = np.broadcast_to(act, (1, H, fs, m.nu)).reshape(1, H * fs, m.nu).copy()
-        out = np.zeros((1, H * fs, self.nstate))
-        sensor = np.zeros((1, H * fs, m.nsensordata))
-        with mj_rollout.Rollout(nthread=0) as pool:
-            t = time.perf_counter()
-            pool.rollout([m], [self.data], x0, control, skip_checks=True, nstep=H * fs,
-                         state=out, sensordata=sensor, chunk_size=1)
-            dt = time.perf_counter() - t
-        return H / dt
+        act = self.rng.normal(0.0, np.exp(-0.5), (1, H, m.nu))
+        return _native_rate(task, self.data, state, act)
 
     def close(self):
         pass
+
+
+def _native_rate(task, data, state, act: np.ndarray) -> float:
+    """Env steps per second of one-thread native stepping: the n episodes starting
+    at ``state`` ([n]), each holding action ``act[i, h]`` ([n, H, nu]) for the frame skip."""
+    m, fs = task.model, task.frame_skip
+    n, H = act.shape[0], act.shape[1]
+    nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    x0 = np.zeros((n, nstate))
+    x0[:, 1:1 + m.nq], x0[:, 1 + m.nq:1 + m.nq + m.nv] = state.qpos, state.qvel
+    control = np.repeat(np.asarray(act, dtype=np.float64), fs, axis=1)
+    out = np.zeros((n, H * fs, nstate))
+    sensor = np.zeros((n, H * fs, m.nsensordata))
+    with mj_rollout.Rollout(nthread=0) as pool:
+        t = time.perf_counter()
+        pool.rollout([m] * n, [data], x0, control, skip_checks=True, nstep=H * fs,
+                     state=out, sensordata=sensor, chunk_size=1)
+        dt = time.perf_counter() - t
+    return n * H / dt
 
 
 class WorkloadLimit:
@@ -248,27 +256,14 @@ class WorkloadLimit:
     """
 
     def __init__(self, sampler: MjrlSampler):
-        self.sampler, m = sampler, sampler.task.model
-        self.data = mujoco.MjData(m)
-        self.nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self.sampler = sampler
+        self.data = mujoco.MjData(sampler.task.model)
 
     def run(self) -> float:
-        task, m = self.sampler.task, self.sampler.task.model
+        task = self.sampler.task
         seed, act = self.sampler.last
-        H, n = act.shape[0], act.shape[1]
-        fs = task.frame_skip
-        state = task.initial_batch(np.random.default_rng(seed), n)  # as sim.reset(rng)
-        x0 = np.zeros((n, self.nstate))
-        x0[:, 1:1 + m.nq], x0[:, 1 + m.nq:1 + m.nq + m.nv] = state.qpos, state.qvel
-        control = np.repeat(act.transpose(1, 0, 2).astype(np.float64), fs, axis=1)
-        out = np.zeros((n, H * fs, self.nstate))
-        sensor = np.zeros((n, H * fs, m.nsensordata))
-        with mj_rollout.Rollout(nthread=0) as pool:
-            t = time.perf_counter()
-            pool.rollout([m] * n, [self.data], x0, control, skip_checks=True, nstep=H * fs,
-                         state=out, sensordata=sensor, chunk_size=1)
-            dt = time.perf_counter() - t
-        return n * H / dt
+        state = task.initial_batch(np.random.default_rng(seed), act.shape[1])  # as sim.reset
+        return _native_rate(task, self.data, state, act.transpose(1, 0, 2))
 
     def close(self):
         pass

@@ -22,12 +22,6 @@ Writes into ``--out`` (default docs/results/):
   Seed 0's run always records one episode of its final policy in
   ``<runs-dir>/<task>-seed<seed>/episodes.rrd``, for ``mjrl replay``.
 
-With ``--jobs J`` the runs go J at a time, each in its own process with the cores
-divided between them (``mjrl train`` keeps torch to one thread, so on 2 cores two
-one-thread runs finish sooner than one two-thread run after another). Every run is
-seeded, so the curves do not depend on ``--jobs``; the wall-clock column does, and
-the table says how the runs were placed.
-
     python bench/learning.py --tasks pendulum-swingup --env-steps 200000 --seeds 0,1,2
     mjrl bench learning --tasks reacher,point-mass-reach --env-steps 100000,50000
 """
@@ -190,11 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="deterministic evaluation episodes per curve point (default: 10)")
     p.add_argument("--curve-points", type=int, default=10,
                    help="evaluations per run after the initial one (default: 10)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="runs at a time, each in its own process (default: 1); with 2 on "
-                        "2 cores, each run gets one simulator thread and one core")
-    p.add_argument("--threads", type=int, default=0,
-                   help="simulator threads per run; 0 = the cores divided by --jobs")
+    p.add_argument("--threads", type=int, default=0, help="simulator threads; 0 = all cores")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--screenshots", action="store_true",
@@ -214,8 +204,6 @@ def main(argv: list[str] | None = None) -> dict:
                          "tasks; give one value or one per task")
     budgets = budgets * len(tasks) if len(budgets) == 1 else budgets
     seeds = _ints(args.seeds, "--seeds")
-    if args.jobs < 1:
-        raise SystemExit(f"learning: --jobs {args.jobs} is invalid: give an integer >= 1")
     for kv in args.set:
         if "=" not in kv:
             raise SystemExit(f"learning: --set {kv!r} is invalid: give KEY=VALUE")
@@ -227,76 +215,28 @@ def main(argv: list[str] | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     # `mjrl bench learning ARGS` runs the same script with the same ARGS
     command = " ".join(["python bench/learning.py", *map(shlex.quote, argv)])
-    from mjrl.sim import available_cores
-
-    cores = available_cores()
-    jobs = max(1, min(args.jobs, len(tasks) * len(seeds)))
-    # --threads 0: the cores are shared out between the runs that go at once
-    args.threads = args.threads or max(1, cores // jobs)
-    setup = (f"Runs: {jobs} at a time, {args.threads} simulator thread(s) each, "
-             f"on {cores} core(s).")
-    order = [(task, budget, seed) for task, budget in zip(tasks, budgets, strict=True)
-             for seed in seeds]
-    done_runs: dict[tuple[str, int], dict] = {}
     runs: dict[str, list[dict]] = {}
     t0 = time.perf_counter()
-
-    def finished(r: dict) -> None:
-        """One run is done: print it; when its task's last seed is in, write the outputs."""
-        c = r["curve"]
-        print(f"{r['task']} seed {r['seed']}: {r['env_steps']:,} env steps, "
-              f"{r['train_seconds']:.0f} s, cost {c[0]['cost_mean']:.3f} -> "
-              f"{c[-1]['cost_mean']:.3f}", flush=True)
-        done_runs[r["task"], r["seed"]] = r
-        task = r["task"]
-        if any((task, s) not in done_runs for s in seeds):
-            return
-        rs = [done_runs[task, s] for s in seeds]
-        plot(task, rs, out / f"learning-{task}.png")
+    for task, budget in zip(tasks, budgets, strict=True):
+        runs[task] = []
+        for seed in seeds:
+            r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
+                        record=seed == seeds[0])
+            c = r["curve"]
+            print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {r['train_seconds']:.0f} s, "
+                  f"cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}", flush=True)
+            runs[task].append(r)
+        plot(task, runs[task], out / f"learning-{task}.png")
         if args.screenshots:
-            _screenshot(rs[0], out / f"screenshot-{task}.png", args.screenshot_step)
-        runs.clear()  # the table keeps the order of --tasks, whatever finished first
-        runs.update({t: [done_runs[t, s] for s in seeds] for t in tasks
-                     if all((t, s) in done_runs for s in seeds)})
-        write(runs, done=len(runs) == len(tasks))
-
-    def write(runs: dict, done: bool) -> None:
-        text = table(runs, command) + setup + "\n"
+            _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
+        done = len(runs) == len(tasks)  # the table is rewritten after each task
+        text = table(runs, command)
         text += (f"Total wall-clock of the invocation: {time.perf_counter() - t0:.0f} s.\n"
                  if done else f"Incomplete: {len(runs)} of {len(tasks)} tasks done so far.\n")
         (out / "learning.md").write_text(text)
         (out / "learning.json").write_text(json.dumps({"command": command, "runs": runs},
                                                       indent=1))
-        if done:
-            print(text)
-
-    def job(task: str, budget: int, seed: int) -> tuple:
-        return task, budget, seed, args, runs_dir / f"{task}-seed{seed}", seed == seeds[0]
-
-    if jobs == 1:
-        for item in order:
-            finished(run_one(*job(*item)))
-        return runs
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    # The workers unpickle run_one by module name; under `mjrl bench learning` (runpy)
-    # or `python bench/learning.py` this file is __main__, so import it as `learning`.
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import learning
-
-    # spawn: every run starts in a fresh interpreter, as `mjrl train` does
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        pending = {pool.submit(learning.run_one, *job(*item)) for item in order}
-        try:
-            while pending:
-                ready, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in ready:
-                    finished(fut.result())
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
+    print(text)
     return runs
 
 

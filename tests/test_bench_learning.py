@@ -4,8 +4,6 @@ import json
 import sys
 from pathlib import Path
 
-import pytest
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 
 import learning  # noqa: E402
@@ -44,30 +42,3 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
     # the budget is a step budget: iterations only bound it (>= 1 step per episode)
     assert cfg["batch_episodes"] == 4 and cfg["max_env_steps"] == 160
     assert cfg["iterations"] == 40
-
-
-def test_parallel_jobs_give_the_same_runs_as_one_at_a_time(tmp_path):
-    """--jobs 2 runs the seeds in separate processes; every run is seeded, so the
-    curves are identical to running them one after the other, and the table keeps
-    the order of --tasks."""
-    def argv(name, jobs):
-        return ["--tasks", "pendulum-swingup,point-mass-reach", "--env-steps", "160",
-                "--seeds", "0,1", "--out", str(tmp_path / name),
-                "--runs-dir", str(tmp_path / f"runs-{name}"), "--eval-episodes", "2",
-                "--curve-points", "2", "--threads", "1", "--jobs", str(jobs),
-                "--set", "batch_episodes=4", "--set", "horizon=20", "--set", "record_every=0"]
-
-    serial, parallel = learning.main(argv("serial", 1)), learning.main(argv("parallel", 2))
-    assert list(parallel) == ["pendulum-swingup", "point-mass-reach"]
-    for task in serial:
-        assert [r["seed"] for r in parallel[task]] == [0, 1]
-        assert [r["curve"] for r in parallel[task]] == [r["curve"] for r in serial[task]]
-    text = (tmp_path / "parallel" / "learning.md").read_text()
-    assert "Runs: 2 at a time, 1 simulator thread(s) each" in text
-    assert "Total wall-clock of the invocation" in text
-
-
-def test_jobs_must_be_positive(tmp_path):
-    with pytest.raises(SystemExit, match="--jobs 0 is invalid"):
-        learning.main(["--tasks", "pendulum-swingup", "--jobs", "0",
-                       "--out", str(tmp_path / "o")])

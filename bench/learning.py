@@ -22,6 +22,12 @@ Writes into ``--out`` (default docs/results/):
   Seed 0's run always records one episode of its final policy in
   ``<runs-dir>/<task>-seed<seed>/episodes.rrd``, for ``mjrl replay``.
 
+Every finished run is saved in ``learning.json`` at once. An interrupted invocation
+is continued by running the same command with ``--resume``: the runs it would train
+identically (same command, task, seed and config) are taken from ``learning.json``,
+the others are trained. The runs are seeded, so the table is the one an uninterrupted
+invocation would write; it says how many runs were carried over.
+
     python bench/learning.py --tasks pendulum-swingup --env-steps 200000 --seeds 0,1,2
     mjrl bench learning --tasks reacher,point-mass-reach --env-steps 100000,50000
 """
@@ -59,10 +65,9 @@ def _ints(text: str, what: str) -> list[int]:
     return values
 
 
-def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: bool) -> dict:
-    """Train one seed; returns its curve ``[(env_steps, cost_mean, cost_std, score)]``."""
+def run_config(task: str, env_steps: int, seed: int, args, record: bool):
+    """The TrainConfig of one run: the task's tuned defaults, ``--set``, the budget."""
     from mjrl.config import for_task
-    from mjrl.train import Callback, build, evaluate, train
 
     overrides = dict(kv.split("=", 1) for kv in args.set)
     cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
@@ -71,7 +76,14 @@ def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: b
     # take fewer steps per iteration, so the iteration count is only a bound
     # (every episode takes at least one step).
     iterations = max(1, math.ceil(env_steps / cfg.batch_episodes))
-    cfg = cfg.with_overrides({"iterations": iterations, "max_env_steps": env_steps}).validate()
+    return cfg.with_overrides({"iterations": iterations, "max_env_steps": env_steps}).validate()
+
+
+def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: bool) -> dict:
+    """Train one seed; returns its curve ``[(env_steps, cost_mean, cost_std, score)]``."""
+    from mjrl.train import Callback, build, evaluate, train
+
+    cfg = run_config(task, env_steps, seed, args, record)
     marks = [env_steps * k / max(1, args.curve_points) for k in range(1, args.curve_points + 1)]
     curve, eval_seconds = [], [0.0]
 
@@ -187,6 +199,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=0, help="simulator threads; 0 = all cores")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the finished runs saved in --out's learning.json that this "
+                        "command would train identically (same task, seed and config), and "
+                        "train the rest: continues an interrupted invocation")
     p.add_argument("--screenshots", action="store_true",
                    help="render screenshot-<task>.png of seed 0's final policy (needs Vulkan)")
     p.add_argument("--screenshot-step", type=int, default=None,
@@ -214,30 +230,65 @@ def main(argv: list[str] | None = None) -> dict:
     out, runs_dir = Path(args.out), Path(args.runs_dir)
     out.mkdir(parents=True, exist_ok=True)
     # `mjrl bench learning ARGS` runs the same script with the same ARGS
-    command = " ".join(["python bench/learning.py", *map(shlex.quote, argv)])
+    command = " ".join(["python bench/learning.py",
+                        *map(shlex.quote, [a for a in argv if a != "--resume"])])
+    saved_path = out / "learning.json"
+    carried = {}
+    if args.resume and saved_path.exists():
+        try:
+            saved = json.loads(saved_path.read_text())
+            if saved["command"] == command:  # runs of another command are never mixed in
+                carried = {(r["task"], r["seed"]): r for rs in saved["runs"].values()
+                           for r in rs}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise SystemExit(f"learning: --resume: {saved_path} is unreadable ({exc}); "
+                             "move it away to start afresh") from None
     runs: dict[str, list[dict]] = {}
+    reused = 0
     t0 = time.perf_counter()
     for task, budget in zip(tasks, budgets, strict=True):
         runs[task] = []
         for seed in seeds:
-            r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
-                        record=seed == seeds[0])
+            record = seed == seeds[0]
+            old = carried.get((task, seed))
+            # a finished run is reused only if this command would train exactly that run
+            want = json.loads(json.dumps(run_config(task, budget, seed, args, record).__dict__))
+            if old is not None and old["config"] == want:
+                r, reused = old, reused + 1
+                how = f"carried over from {saved_path}"
+            else:
+                r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
+                            record=record)
+                how = f"{r['train_seconds']:.0f} s"
             c = r["curve"]
-            print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {r['train_seconds']:.0f} s, "
+            print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {how}, "
                   f"cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}", flush=True)
             runs[task].append(r)
+            # every finished run is saved at once, so an interrupted invocation can resume
+            _write(saved_path, json.dumps({"command": command, "runs": runs}, indent=1))
         plot(task, runs[task], out / f"learning-{task}.png")
         if args.screenshots:
             _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
         done = len(runs) == len(tasks)  # the table is rewritten after each task
         text = table(runs, command)
-        text += (f"Total wall-clock of the invocation: {time.perf_counter() - t0:.0f} s.\n"
-                 if done else f"Incomplete: {len(runs)} of {len(tasks)} tasks done so far.\n")
-        (out / "learning.md").write_text(text)
-        (out / "learning.json").write_text(json.dumps({"command": command, "runs": runs},
-                                                      indent=1))
+        if reused:
+            text += (f"{reused} of {len(tasks) * len(seeds)} runs were carried over from an "
+                     "earlier, interrupted invocation of this command (continued with "
+                     "`--resume`); every run's wall-clock is its own.\n")
+        elapsed = time.perf_counter() - t0
+        text += ((f"Total wall-clock of the invocation: {elapsed:.0f} s.\n" if not reused else
+                  f"Wall-clock of the resumed invocation: {elapsed:.0f} s.\n") if done
+                 else f"Incomplete: {len(runs)} of {len(tasks)} tasks done so far.\n")
+        _write(out / "learning.md", text)
     print(text)
     return runs
+
+
+def _write(path: Path, text: str) -> None:
+    """Write whole or not at all: an interrupted write leaves the previous file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def _screenshot(run: dict, path: Path, step: int | None) -> None:

@@ -42,3 +42,34 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
     # the budget is a step budget: iterations only bound it (>= 1 step per episode)
     assert cfg["batch_episodes"] == 4 and cfg["max_env_steps"] == 160
     assert cfg["iterations"] == 40
+
+
+def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
+    """An interrupted invocation, continued with --resume, trains only the missing runs,
+    and ends with the table an uninterrupted one writes."""
+    out = tmp_path / "results"
+    argv = ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
+            "--out", str(out), "--runs-dir", str(tmp_path / "runs"), "--eval-episodes", "2",
+            "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
+            "--set", "horizon=20", "--set", "record_every=0"]
+    full = learning.main(argv)
+    saved = json.loads((out / "learning.json").read_text())
+    # as if interrupted during seed 1: only seed 0 was saved
+    saved["runs"]["pendulum-swingup"] = saved["runs"]["pendulum-swingup"][:1]
+    (out / "learning.json").write_text(json.dumps(saved))
+    trained = []
+    real = learning.run_one
+    monkeypatch.setattr(learning, "run_one",
+                        lambda task, steps, seed, *a, **k: trained.append(seed)
+                        or real(task, steps, seed, *a, **k))
+    again = learning.main([*argv, "--resume"])
+    assert trained == [1]
+    assert [r["curve"] for r in again["pendulum-swingup"]] == \
+        [r["curve"] for r in full["pendulum-swingup"]]
+    text = (out / "learning.md").read_text()
+    assert "1 of 2 runs were carried over" in text
+    assert "--resume" not in text.split("Reproduce with")[1].split("\n")[0]
+    # a different command (here another --set) reuses nothing
+    trained.clear()
+    learning.main([*argv, "--set", "lr=0.01", "--resume"])
+    assert trained == [0, 1]

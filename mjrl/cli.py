@@ -140,6 +140,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg = cfg.with_overrides(data, origin=str(args.config))
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="command line"),
                             {**data, **overrides})
+    if "lr" in overrides and cfg.optimizer == "npg":  # it would be silently unused
+        source = ("the command line" if "optimizer" in overrides else
+                  args.config if "optimizer" in data else f"tasks/{cfg.task}.toml")
+        raise ConfigError(f"--lr has no effect with optimizer = \"npg\" (from {source}), "
+                          "whose step is set by --npg-delta; give --npg-delta, or "
+                          "--optimizer adam to use --lr")
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
         if args.task_file and not args.task_name and args.task is None and not args.config:

@@ -77,3 +77,27 @@ def test_help_lists_options(run_mjrl):
 def test_config_toml_round_trip():
     cfg = TrainConfig(task="pendulum-swingup", hidden=[8, 9], lr=0.5, normalize_obs=False)
     assert TrainConfig().with_overrides(tomllib.loads(to_toml(cfg))["train"]) == cfg
+
+
+def test_lr_with_npg_is_refused_not_ignored(tmp_path, capsys, monkeypatch):
+    """half-cheetah's defaults use npg, whose step is npg_delta: a --lr would do nothing."""
+    from mjrl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    small = ["--iterations", "1", "--batch-episodes", "1", "--horizon", "5", "--no-progress"]
+    assert main(["train", "half-cheetah", "--lr", "0.01", *small]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tasks/half-cheetah.toml" in err[0] and "--npg-delta" in err[0]
+    assert main(["train", "pendulum-swingup", "--optimizer", "npg", "--lr", "0.01", *small]) == 2
+    assert "(from the command line)" in capsys.readouterr().err
+    (tmp_path / "mine.toml").write_text('optimizer = "npg"\n')
+    assert main(["train", "pendulum-swingup", "--config", "mine.toml", "--lr", "0.01",
+                 *small]) == 2
+    assert "(from mine.toml)" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+    # lr from a config file (a saved run's config.toml lists every option) is not refused
+    (tmp_path / "saved.toml").write_text('optimizer = "npg"\nlr = 0.01\n')
+    from mjrl.cli import build_parser, config_from_args
+
+    args = build_parser().parse_args(["train", "pendulum-swingup", "--config", "saved.toml"])
+    assert config_from_args(args).optimizer == "npg"

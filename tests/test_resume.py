@@ -58,6 +58,20 @@ def metrics_without_timings(run: Path) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMINGS} for r in rows]
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans():
+    """A test that fails (or times out) while its ``mjrl`` child still runs kills it."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(30)
+
+
 def mjrl_process(cwd: Path, *args, name="proc"):
     """Start the real ``mjrl`` command; its output goes to files (no pipe stalls)."""
     out, err = open(cwd / f"{name}.out", "w"), open(cwd / f"{name}.err", "w")
@@ -65,6 +79,7 @@ def mjrl_process(cwd: Path, *args, name="proc"):
     proc = subprocess.Popen([sys.executable, "-m", "mjrl.cli", *map(str, args)], cwd=cwd,
                             stdout=out, stderr=err, env=env)
     proc.stderr_path = cwd / f"{name}.err"
+    _STARTED.append(proc)
     return proc
 
 

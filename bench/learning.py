@@ -119,9 +119,14 @@ def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: b
             "run_dir": str(run_dir)}
 
 
+def _num(x: float, digits: int = 3) -> str:
+    """Whole numbers from 100 up (scores like 4775), else ``digits`` significant."""
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.{digits}g}"
+
+
 def _pm(values) -> str:
     a = np.asarray(values, dtype=float)
-    return f"{a.mean():.3g} +- {a.std():.2g}"
+    return f"{_num(a.mean())} +- {_num(a.std(), 2)}"
 
 
 def table(runs: dict[str, list[dict]], command: str) -> str:
@@ -133,7 +138,7 @@ def table(runs: dict[str, list[dict]], command: str) -> str:
         "the evaluation episodes). Score = the mirrored benchmark's episode return. "
         "Wall-clock = training seconds per seed (mean), evaluations excluded.", "",
         "| task | env steps | wall-clock (s) | initial cost | final cost | final / initial "
-        "| score | published anchor |",
+        "| score (each seed) | published anchor |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for task, rs in runs.items():
@@ -141,7 +146,8 @@ def table(runs: dict[str, list[dict]], command: str) -> str:
         final = [r["curve"][-1]["cost_mean"] for r in rs]
         frac = [f / i if i > 0 else math.nan for f, i in zip(final, init, strict=True)]
         scores = [r["curve"][-1]["score_mean"] for r in rs]
-        score = _pm(scores) if None not in scores else "-"
+        score = (f"{_pm(scores)} ({', '.join(_num(v) for v in scores)})"
+                 if None not in scores else "-")
         steps = int(np.mean([r["env_steps"] for r in rs]))
         wall = np.mean([r["train_seconds"] for r in rs])
         fr = f"{np.mean(frac):.3f} (max {np.max(frac):.3f})" if rs[0]["benchmark"] is None \
@@ -302,5 +308,18 @@ def _screenshot(run: dict, path: Path, step: int | None) -> None:
               file=sys.stderr)
 
 
+def _main(argv: list[str] | None = None) -> None:
+    try:
+        main(argv)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM; train() checkpointed its run
+        import signal
+
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"learning: interrupted by {signal.Signals(signum).name}; the finished runs "
+              "are saved in learning.json: continue with the same command and --resume",
+              file=sys.stderr)
+        raise SystemExit(128 + signum) from None
+
+
 if __name__ == "__main__":
-    main()
+    _main()

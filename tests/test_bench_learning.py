@@ -4,6 +4,8 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 
 import learning  # noqa: E402
@@ -73,3 +75,26 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     trained.clear()
     learning.main([*argv, "--set", "lr=0.01", "--resume"])
     assert trained == [0, 1]
+
+
+def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "results"
+    argv = ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
+            "--out", str(out), "--runs-dir", str(tmp_path / "runs"), "--eval-episodes", "2",
+            "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
+            "--set", "horizon=20", "--set", "record_every=0"]
+    real = learning.run_one
+
+    def ctrl_c_on_seed_1(task, steps, seed, *a, **k):
+        if seed == 1:
+            raise KeyboardInterrupt
+        return real(task, steps, seed, *a, **k)
+
+    monkeypatch.setattr(learning, "run_one", ctrl_c_on_seed_1)
+    with pytest.raises(SystemExit) as stop:
+        learning._main(argv)
+    assert stop.value.code == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("learning: interrupted by SIGINT") and "--resume" in err[-1]
+    saved = json.loads((out / "learning.json").read_text())
+    assert [r["seed"] for r in saved["runs"]["pendulum-swingup"]] == [0]

@@ -126,7 +126,7 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
     if not _use_lanes(sim, policy, deterministic, noise):
         final_o = _run(policy, sim, normalize, state, buf.view(0, N), H, generator,
                        deterministic, noise)
-        return buf.trajectories(final_o, sim.diverged.copy(), normalize)
+        return buf.trajectories(final_o, normalize)
     if not deterministic and noise is None:
         # the draws a single lane would make, in the same order: same episodes
         noise = torch.stack([torch.randn((N, task.act_dim), generator=generator,
@@ -153,7 +153,7 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
         raise
     final_o = np.concatenate(finals)
     sim.gather_lanes()
-    return buf.trajectories(final_o, sim.diverged.copy(), normalize)
+    return buf.trajectories(final_o, normalize)
 
 
 def _use_lanes(sim, policy, deterministic: bool, noise) -> bool:
@@ -198,20 +198,23 @@ class _Buffers:
         self.qpos = np.zeros((H + 1, N, task.model.nq)) if record_qpos else None
         self.time = np.zeros((H + 1, N))
         self.terminated = np.zeros(N, dtype=bool)
+        self.diverged = np.zeros(N, dtype=bool)
 
     def view(self, lo: int, hi: int) -> dict:
         names = ("raw_obs", "obs", "act", "cost", "mask", "qpos", "time")
         out = {k: None if getattr(self, k) is None else getattr(self, k)[:, lo:hi]
                for k in names}
         out["terminated"] = self.terminated[lo:hi]
+        out["diverged"] = self.diverged[lo:hi]
         return out
 
-    def trajectories(self, final_o, diverged, normalize) -> Trajectories:
+    def trajectories(self, final_o, normalize) -> Trajectories:
         return Trajectories(
             obs=torch.from_numpy(self.obs), raw_obs=torch.from_numpy(self.raw_obs),
             act=torch.from_numpy(self.act), cost=torch.from_numpy(self.cost),
             mask=torch.from_numpy(self.mask), terminated=torch.from_numpy(self.terminated),
-            diverged=torch.from_numpy(diverged), final_obs=torch.from_numpy(normalize(final_o)),
+            diverged=torch.from_numpy(self.diverged),
+            final_obs=torch.from_numpy(normalize(final_o)),
             qpos=self.qpos, time=self.time,
         )
 
@@ -244,6 +247,7 @@ def _run(policy, sim, normalize, state, out: dict, H: int, generator, determinis
         and (deterministic or noise is not None)
     scaled = None if not fast or deterministic else torch.exp(policy.log_std) * noise
     o = _observe(task, state, N, obs_dim)
+    ended = np.zeros(N, dtype=bool)  # terminated or diverged: absorbing from the next step
     steps = 0
     for h in range(H):
         if stop is not None and stop.is_set():
@@ -276,17 +280,42 @@ def _run(policy, sim, normalize, state, out: dict, H: int, generator, determinis
         d = task.terminal(next_state)
         if d is not None:
             done[h] = np.asarray(d, dtype=bool).reshape(N)
+        ended |= diverged[h] | done[h]
         state = next_state
         o = _observe(task, state, N, obs_dim)
         steps += 1
+        if ended.all():  # every later step is masked: nothing is left to simulate
+            break
     if record_qpos:
         qpos[steps] = state.qpos
     time[steps] = state.time
-    _absorb(task, cost_raw[:steps], diverged[:steps], done[:steps], out)
+    running = _absorb(task, cost_raw[:steps], diverged[:steps], done[:steps], out)
+    _canonical(out, running)
+    if ended.any():
+        o = o.copy()
+        o[ended] = 0.0
     return o
 
 
-def _absorb(task, cost_raw, diverged, done, out) -> None:
+def _canonical(out: dict, running: np.ndarray) -> None:
+    """The rows after an episode's end hold the same values however far the loop
+    ran (to H in one lane, or less in a lane whose episodes all ended early):
+    masked steps are zeros, and the state rows (``qpos``, ``time``, ``[H + 1]``)
+    repeat the state after the episode's last running step. Nothing reads them
+    (replays stop at the episode's length); this keeps lanes bit-identical to one."""
+    idle = ~running
+    if not idle.any():
+        return
+    for key in ("raw_obs", "obs", "act"):
+        out[key][:running.shape[0]][idle] = 0
+    length = running.sum(0)  # the running steps are a prefix of each episode
+    rows = np.minimum(np.arange(out["time"].shape[0])[:, None], length[None, :])
+    out["time"][...] = np.take_along_axis(out["time"], rows, 0)
+    if out["qpos"] is not None:
+        out["qpos"][...] = np.take_along_axis(out["qpos"], rows[..., None], 0)
+
+
+def _absorb(task, cost_raw, diverged, done, out) -> np.ndarray:
     """Masks and costs from the per-step hooks: an episode runs at step h unless
     it diverged by the end of step h or reached a terminal state before h; from
     then on it is absorbing (masked, costing 0). Non-finite costs are the task's
@@ -300,6 +329,9 @@ def _absorb(task, cost_raw, diverged, done, out) -> None:
     out["mask"][:H] = running
     out["cost"][:H] = np.where(running, cost_raw, 0.0)
     out["terminated"][:] = ends.any(0)
+    # diverged while it ran (a divergence after the terminal state is not simulated)
+    out["diverged"][:] = diverged[np.minimum(first, H - 1), np.arange(N)] if H else False
+    return running
 
 
 def _normalizer_fn(normalizer):

@@ -256,12 +256,16 @@ class BatchSim:
         return self._executor
 
     def gather_lanes(self) -> None:
-        """Take the lanes' current states as this batch's (after a lane-wise rollout)."""
+        """Take the lanes' current states as this batch's (after a lane-wise rollout).
+
+        A lane whose episodes all ended stops early (`mjrl.rollout`), so lanes may
+        stand at different steps; the batch's step index is the furthest one."""
+        self.step_index = 0
         for lo, hi, lane in self._lane_sims or ():
             self._x[lo:hi] = lane._x
             self._sensordata[lo:hi] = lane._sensordata
             self.diverged[lo:hi] = lane.diverged
-            self.step_index = lane.step_index
+            self.step_index = max(self.step_index, lane.step_index)
         if self._batch is not None:  # continue from here (the solver warm start restarts)
             self._load_batch(~self.diverged)
 

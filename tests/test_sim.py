@@ -235,11 +235,40 @@ def test_lanes_sample_the_same_episodes_bit_for_bit(engine, name, noise):
             assert torch.equal(getattr(one, k), getattr(many, k)), k
         np.testing.assert_array_equal(one.qpos, many.qpos)
         np.testing.assert_array_equal(one.time, many.time)
-        # the batch continues from where the lanes stopped
-        np.testing.assert_array_equal(sim.state().qvel, sim1.state().qvel)
-        assert sim.step_index == sim1.step_index == 40
+        if one.mask.all():  # nothing ended early: the batch continues from step 40
+            np.testing.assert_array_equal(sim.state().qvel, sim1.state().qvel)
+            assert sim.step_index == sim1.step_index == 40
     if name == "hopper":  # terminations happened, so the masks were exercised
         assert one.terminated.any() and not one.mask.all()
+
+
+def test_sampling_stops_once_every_episode_has_ended():
+    """Terminated episodes are not simulated on to the horizon: once all have ended,
+    the loop stops; the rows after each episode's end are masked zeros, and its
+    state rows repeat the state after its last running step."""
+    import torch
+
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+    from mjrl.rollout import sample
+
+    task = registry.make("hopper")
+    torch.manual_seed(0)
+    policy = GaussianMLP(task.obs_dim, task.act_dim, hidden=(16,), init_log_std=1.0)
+    sim = BatchSim(task, 8, nthread=1)
+    traj = sample(policy, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(0),
+                  generator=torch.Generator().manual_seed(0), horizon=1000, record_qpos=True)
+    length = traj.mask.sum(0).long()
+    assert traj.terminated.all() and length.max() < 1000
+    assert sim.step_index == int(length.max())  # stopped after the last terminal step
+    for n in range(8):
+        L = int(length[n])
+        assert traj.mask[:L, n].all() and not traj.mask[L:, n].any()
+        assert not traj.obs[L:, n].any() and not traj.act[L:, n].any()
+        assert (traj.cost[L:, n] == 0).all()
+        np.testing.assert_array_equal(traj.qpos[L:, n], np.broadcast_to(traj.qpos[L, n],
+                                                                       traj.qpos[L:, n].shape))
+        assert (traj.time[L:, n] == traj.time[L, n]).all() and traj.time[L, n] > 0
 
 
 def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():

@@ -46,14 +46,19 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
     assert cfg["iterations"] == 40
 
 
+def _two_tiny_seeds(out: Path, runs: Path) -> list[str]:
+    """Two seeds of pendulum-swingup, two iterations of 4 x 20 steps each."""
+    return ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
+            "--out", str(out), "--runs-dir", str(runs), "--eval-episodes", "2",
+            "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
+            "--set", "horizon=20", "--set", "record_every=0"]
+
+
 def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     """An interrupted invocation, continued with --resume, trains only the missing runs,
     and ends with the table an uninterrupted one writes."""
     out = tmp_path / "results"
-    argv = ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
-            "--out", str(out), "--runs-dir", str(tmp_path / "runs"), "--eval-episodes", "2",
-            "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
-            "--set", "horizon=20", "--set", "record_every=0"]
+    argv = _two_tiny_seeds(out, tmp_path / "runs")
     full = learning.main(argv)
     saved = json.loads((out / "learning.json").read_text())
     # as if interrupted during seed 1: only seed 0 was saved
@@ -79,10 +84,7 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
 
 def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, capsys):
     out = tmp_path / "results"
-    argv = ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
-            "--out", str(out), "--runs-dir", str(tmp_path / "runs"), "--eval-episodes", "2",
-            "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
-            "--set", "horizon=20", "--set", "record_every=0"]
+    argv = _two_tiny_seeds(out, tmp_path / "runs")
     real = learning.run_one
 
     def ctrl_c_on_seed_1(task, steps, seed, *a, **k):

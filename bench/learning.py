@@ -65,6 +65,19 @@ def _ints(text: str, what: str) -> list[int]:
     return values
 
 
+def _same_run(saved: dict, want: dict) -> bool:
+    """Whether a saved run's config is ``want``. A key the saved run lacks is an
+    option added to TrainConfig since; it matches when ``want`` has it at its
+    default, which is the behaviour from before the option existed."""
+    from dataclasses import fields
+
+    from mjrl.config import TrainConfig
+
+    defaults = json.loads(json.dumps(TrainConfig().__dict__))
+    added = {f.name: defaults[f.name] for f in fields(TrainConfig) if f.name not in saved}
+    return {**added, **saved} == want
+
+
 def run_config(task: str, env_steps: int, seed: int, args, record: bool):
     """The TrainConfig of one run: the task's tuned defaults, ``--set``, the budget."""
     from mjrl.config import for_task
@@ -259,7 +272,7 @@ def main(argv: list[str] | None = None) -> dict:
             old = carried.get((task, seed))
             # a finished run is reused only if this command would train exactly that run
             want = json.loads(json.dumps(run_config(task, budget, seed, args, record).__dict__))
-            if old is not None and old["config"] == want:
+            if old is not None and _same_run(old["config"], want):
                 r, reused = old, reused + 1
                 how = f"carried over from {saved_path}"
             else:

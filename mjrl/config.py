@@ -65,6 +65,8 @@ class TrainConfig:
     init_log_std: float = _f(-0.5, "initial log standard deviation of the policy")
     min_log_std: float = _f(-5.0, "lower bound of the policy's log standard deviation")
     max_log_std: float = _f(2.0, "upper bound of the policy's log standard deviation")
+    log_std_lr: float = _f(0.0, "learning rate of the state-independent log std (adam, sgd); "
+                           "0 = lr; scaled by lr_schedule like lr")
     state_dependent_std: bool = _f(False, "log std from a linear head on the policy's last "
                                    "hidden layer instead of a free vector (not open-loop)")
     estimator: str = _f("advantage", "gradient form: total (c(tau) x all scores), cost-to-go, "
@@ -128,6 +130,11 @@ class TrainConfig:
         need(not (self.policy == "open-loop" and self.state_dependent_std),
              "state_dependent_std", "an open-loop policy has no state; set it false")
         need(self.max_grad_norm >= 0, "max_grad_norm", "it must be 0 (off) or positive")
+        need(self.log_std_lr >= 0, "log_std_lr", "it must be 0 (the same as lr) or positive")
+        need(self.log_std_lr == 0 or self.optimizer != "npg", "log_std_lr",
+             "npg has no learning rates; set log_std_lr = 0 with --optimizer npg")
+        need(self.log_std_lr == 0 or not self.state_dependent_std, "log_std_lr",
+             "a state-dependent std has no separate log-std parameter; set log_std_lr = 0")
         need(self.npg_delta > 0, "npg_delta", "the KL step size must be positive")
         need(self.npg_cg_iters >= 1, "npg_cg_iters", "it must be at least 1")
         need(self.npg_damping >= 0, "npg_damping", "it must be 0 or more")

@@ -93,24 +93,35 @@ class NaturalGradient:
 
 
 def make_optimizer(name: str, params, lr: float, *, npg_delta: float = 0.05,
-                   npg_cg_iters: int = 10, npg_damping: float = 1e-4):
-    """"sgd" (theta <- theta - eta g, the notes' rule), "adam", or "npg" (`NaturalGradient`)."""
-    if name == "sgd":
-        return torch.optim.SGD(params, lr=lr)
-    if name == "adam":
-        return torch.optim.Adam(params, lr=lr)
+                   npg_cg_iters: int = 10, npg_damping: float = 1e-4,
+                   log_std_params=(), log_std_lr: float = 0.0):
+    """"sgd" (theta <- theta - eta g, the notes' rule), "adam", or "npg" (`NaturalGradient`).
+
+    With ``log_std_lr > 0`` (sgd and adam only) the parameters in ``log_std_params``
+    (the policy's state-independent log sigma) form their own group with that
+    learning rate; a schedule scales both groups by the same factor.
+    """
+    params = list(params)
     if name == "npg":
         return NaturalGradient(params, npg_delta, npg_cg_iters, npg_damping)
-    raise ValueError(f"optimizer must be 'sgd', 'adam' or 'npg', not {name!r}")
+    if name not in ("sgd", "adam"):
+        raise ValueError(f"optimizer must be 'sgd', 'adam' or 'npg', not {name!r}")
+    own = {id(p) for p in log_std_params} if log_std_lr > 0 else set()
+    groups = [{"params": [p for p in params if id(p) not in own], "lr": lr, "lr_scale": 1.0}]
+    if own:
+        groups.append({"params": [p for p in params if id(p) in own], "lr": log_std_lr,
+                       "lr_scale": log_std_lr / lr})
+    return (torch.optim.SGD if name == "sgd" else torch.optim.Adam)(groups, lr=lr)
 
 
 def set_step_size(optimizer, value: float) -> None:
-    """Set the step size: lr of a torch optimizer, delta of `NaturalGradient`."""
+    """Set the step size: lr of a torch optimizer (times each group's ``lr_scale``,
+    see `make_optimizer`), delta of `NaturalGradient`."""
     if isinstance(optimizer, NaturalGradient):
         optimizer.delta = float(value)
     else:
         for group in optimizer.param_groups:
-            group["lr"] = float(value)
+            group["lr"] = float(value) * group.get("lr_scale", 1.0)
 
 
 def surrogate(policy, traj: Trajectories, advantages: torch.Tensor) -> torch.Tensor:

@@ -177,7 +177,10 @@ def build(config: TrainConfig) -> Learner:
     normalizer = ObsNormalizer(task.obs_dim, enabled=config.normalize_obs)
     optimizer = make_optimizer(config.optimizer, policy.parameters(), config.lr,
                                npg_delta=config.npg_delta, npg_cg_iters=config.npg_cg_iters,
-                               npg_damping=config.npg_damping)
+                               npg_damping=config.npg_damping,
+                               log_std_params=[p for n, p in policy.named_parameters()
+                                               if n == "log_std_param"],
+                               log_std_lr=config.log_std_lr)
     return Learner(config, task, policy, baseline, normalizer, optimizer,
                    np.random.default_rng(seeds[1]), gen(seeds[2]), fit_gen)
 

@@ -76,6 +76,16 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     text = (out / "learning.md").read_text()
     assert "1 of 2 runs were carried over" in text
     assert "--resume" not in text.split("Reproduce with")[1].split("\n")[0]
+    # a run saved before a config option existed matches that option at its default
+    saved = json.loads((out / "learning.json").read_text())
+    for r in saved["runs"]["pendulum-swingup"]:
+        assert r["config"].pop("log_std_lr") == 0.0
+    (out / "learning.json").write_text(json.dumps(saved))
+    trained.clear()
+    learning.main([*argv, "--resume"])
+    assert trained == []
+    learning.main([*argv, "--set", "log_std_lr=0.01", "--resume"])
+    assert trained == [0, 1]
     # a different command (here another --set) reuses nothing
     trained.clear()
     learning.main([*argv, "--set", "lr=0.01", "--resume"])

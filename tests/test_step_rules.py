@@ -50,6 +50,32 @@ def test_linear_schedule_sets_the_adam_learning_rate_each_iteration(tmp_path):
     assert result.learner.optimizer.param_groups[0]["lr"] == pytest.approx(0.0025)
 
 
+def test_log_std_lr_gives_the_log_std_its_own_scheduled_rate(tmp_path):
+    result = train(small(lr=0.01, log_std_lr=0.05, lr_schedule="linear", iterations=2),
+                   tmp_path / "run", progress=False)
+    learner = result.learner
+    trunk, log_std = learner.optimizer.param_groups
+    assert [p is learner.policy.log_std_param for p in log_std["params"]] == [True]
+    assert not any(p is learner.policy.log_std_param for p in trunk["params"])
+    # the schedule scales both groups: the last update ran at 1/2 of each rate
+    assert (trunk["lr"], log_std["lr"]) == pytest.approx((0.005, 0.025))
+    # Adam's first step moves every parameter by its learning rate (sign of the gradient)
+    policy = GaussianMLP(3, 1, hidden=(8,), init_log_std=-0.5)
+    opt = make_optimizer("adam", policy.parameters(), 0.01, log_std_params=[policy.log_std_param],
+                         log_std_lr=0.2)
+    before = [p.detach().clone() for p in policy.parameters()]
+    policy.log_prob(torch.randn(32, 3), torch.randn(32, 1)).sum().neg().backward()
+    opt.step()
+    moved = {n: (p.detach() - b).abs().max().item()
+             for (n, p), b in zip(policy.named_parameters(), before, strict=True)}
+    assert moved.pop("log_std_param") == pytest.approx(0.2, rel=1e-4)
+    assert max(moved.values()) == pytest.approx(0.01, rel=1e-3)
+    for bad in (dict(log_std_lr=-1.0), dict(log_std_lr=0.1, optimizer="npg"),
+                dict(log_std_lr=0.1, state_dependent_std=True)):
+        with pytest.raises(ConfigError, match="log_std_lr"):
+            small(**bad).validate()
+
+
 def test_a_step_budget_stops_the_run_and_carries_the_schedule(tmp_path):
     # 8 episodes x 40 steps = 320 steps per iteration; a budget of 700 needs 3
     result = train(small(lr=0.01, lr_schedule="linear", iterations=50, max_env_steps=700),

@@ -80,15 +80,20 @@ def _same_run(saved: dict, want: dict) -> bool:
 
 def run_config(task: str, env_steps: int, seed: int, args, record: bool):
     """The TrainConfig of one run: the task's tuned defaults, ``--set``, the budget."""
-    from mjrl.config import for_task
+    from mjrl.config import ConfigError, fit_task_defaults, for_task
 
     overrides = dict(kv.split("=", 1) for kv in args.set)
     cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
-                   record_episodes=1 if record else 0, threads=args.threads, **overrides)
+                   record_episodes=1 if record else 0, threads=args.threads)
+    cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="--set"), overrides)
+    if "lr" in overrides and cfg.optimizer == "npg":  # it would be silently unused
+        source = "--set" if "optimizer" in overrides else f"tasks/{task}.toml"
+        raise ConfigError(f"--set lr has no effect on {task}, whose optimizer is npg (from "
+                          f"{source}); set npg_delta, or optimizer=adam to use lr")
     # The budget is in env steps (max_env_steps); episodes that terminate early
     # take fewer steps per iteration, so the iteration count is only a bound
     # (every episode takes at least one step).
-    iterations = max(1, math.ceil(env_steps / cfg.batch_episodes))
+    iterations = max(1, math.ceil(env_steps / cfg.validate().batch_episodes))
     return cfg.with_overrides({"iterations": iterations, "max_env_steps": env_steps}).validate()
 
 
@@ -244,8 +249,9 @@ def main(argv: list[str] | None = None) -> dict:
             raise SystemExit(f"learning: --set {kv!r} is invalid: give KEY=VALUE")
     from mjrl import registry
 
-    for task in tasks:
-        registry.make(task)  # an unknown task fails here, before anything runs
+    for task, budget in zip(tasks, budgets, strict=True):
+        registry.make(task)  # an unknown task or a bad --set fails here, before anything runs
+        run_config(task, budget, seeds[0], args, record=True)
     out, runs_dir = Path(args.out), Path(args.runs_dir)
     out.mkdir(parents=True, exist_ok=True)
     # `mjrl bench learning ARGS` runs the same script with the same ARGS
@@ -322,8 +328,11 @@ def _screenshot(run: dict, path: Path, step: int | None) -> None:
 
 
 def _main(argv: list[str] | None = None) -> None:
+    """The script's entry: bad input is one line and status 2, an interrupt 128 + signal."""
+    from mjrl.errors import user_error_exit
+
     try:
-        main(argv)
+        status = user_error_exit("learning", main, argv)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM; train() checkpointed its run
         import signal
 
@@ -332,6 +341,7 @@ def _main(argv: list[str] | None = None) -> None:
               "are saved in learning.json: continue with the same command and --resume",
               file=sys.stderr)
         raise SystemExit(128 + signum) from None
+    raise SystemExit(status)
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ import torch
 from mujoco import rollout as mj_rollout
 
 from mjrl import registry
+from mjrl.errors import user_error_exit
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
@@ -513,8 +514,30 @@ def ray_main(args) -> int:
     return runpy.run_path(str(script))["main"](argv)
 
 
+def _checked(args) -> None:
+    """Bad option values end the run before anything is measured."""
+    unknown = [k for k in args.tasks.split(",") if k.strip() not in TASKS]
+    if unknown:
+        raise SystemExit(f"throughput: --tasks {args.tasks!r}: unknown task {unknown[0]!r}; "
+                         f"the benchmark has {', '.join(TASKS)}")
+    for flag, text in (("--scaling-n", args.scaling_n), ("--scaling-threads",
+                                                         args.scaling_threads)):
+        try:
+            ok = all(int(v) >= 1 for v in text.split(","))
+        except ValueError:
+            ok = False
+        if not ok:
+            raise SystemExit(f"throughput: {flag} {text!r} is invalid: give integers >= 1 "
+                             "like 1,8,64")
+    if args.n < 1 or (args.threads is not None and args.threads < 1) or args.repeats < 1 \
+            or not args.seconds > 0:
+        raise SystemExit("throughput: --n, --threads and --repeats must be at least 1 and "
+                         "--seconds positive")
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    _checked(args)
     if args.backend == "ray":
         return ray_main(args)
     sys.stdout.reconfigure(line_buffering=True)  # tables appear as they are measured
@@ -543,4 +566,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(user_error_exit("throughput", main))

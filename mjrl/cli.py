@@ -317,7 +317,10 @@ def cmd_bench(args) -> int:
     try:
         runpy.run_path(str(script), run_name="__main__")
     except SystemExit as exc:
-        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+        if isinstance(exc.code, str):  # a message Python would print at the top level
+            print(" ".join(exc.code.split()), file=sys.stderr)
+            return 2
+        return int(exc.code or 0)
     finally:
         sys.argv = argv
     return 0

@@ -13,6 +13,7 @@ SIGTERM), as a shell does for a process killed by that signal.
 from __future__ import annotations
 
 import signal
+import sys
 
 
 class MjrlError(Exception):
@@ -45,6 +46,24 @@ class TrainingError(MjrlError):
 
 class RecordingError(MjrlError):
     """A recording (.rrd) that is missing or unreadable, or a replay that cannot render."""
+def user_error_exit(prog: str, main, argv=None) -> int:
+    """Run a benchmark script's ``main(argv)`` as the CLI runs a command: a `MjrlError`
+    (an unknown task, a bad ``--set``) or a ``SystemExit`` carrying a message becomes
+    that message on one line of stderr and the exit status 2, without a traceback.
+    Returns the exit status: ``main``'s own if it returns an int, else 0."""
+    try:
+        status = main(argv)
+        return status if isinstance(status, int) else 0
+    except MjrlError as exc:
+        message = f"{prog}: error: {exc}"
+    except SystemExit as exc:
+        if not isinstance(exc.code, str):  # argparse's own exit 2, or a status
+            raise
+        message = exc.code
+    print(" ".join(message.split()), file=sys.stderr)
+    return 2
+
+
 class TrainingInterrupted(KeyboardInterrupt):
     """A signal stopped a training run.
 

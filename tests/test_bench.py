@@ -4,6 +4,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+from mjrl.errors import user_error_exit
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 
@@ -52,3 +55,20 @@ def test_cli_reaches_the_benchmark(capsys):
 
     assert main(["bench", "throughput", "--help"]) == 0
     assert "--repeats" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--tasks", "half-cheetah,nosuch"], "unknown task 'nosuch'; the benchmark has"),
+    (["--scaling-n", "1,x"], "--scaling-n '1,x' is invalid"),
+    (["--scaling-threads", "0"], "--scaling-threads '0' is invalid"),
+    (["--n", "0"], "--n, --threads and --repeats must be at least 1"),
+])
+def test_bad_options_are_one_line_and_status_2(argv, says, capsys):
+    from mjrl.cli import main
+
+    assert user_error_exit("throughput", throughput.main, argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("throughput: ") and says in err[0]
+    # `mjrl bench throughput` prints the same line (runpy ends at the script's sys.exit)
+    assert main(["bench", "throughput", *argv]) == 2
+    assert capsys.readouterr().err.strip() == err[0]

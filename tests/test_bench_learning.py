@@ -110,3 +110,25 @@ def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, ca
     assert err[-1].startswith("learning: interrupted by SIGINT") and "--resume" in err[-1]
     saved = json.loads((out / "learning.json").read_text())
     assert [r["seed"] for r in saved["runs"]["pendulum-swingup"]] == [0]
+
+
+@pytest.mark.parametrize("extra, says", [
+    (["--tasks", "pendulum-swingup,nosuch"], "learning: error: unknown task 'nosuch'"),
+    (["--set", "foo=1"], "learning: error: --set: unknown config key 'foo'"),
+    (["--set", "batch_episodes=0"], "batch_episodes = 0 is invalid"),
+    # half-cheetah's tuned optimizer is npg, whose step lr does not set
+    (["--tasks", "pendulum-swingup,half-cheetah", "--set", "lr=0.01"],
+     "--set lr has no effect on half-cheetah, whose optimizer is npg (from "
+     "tasks/half-cheetah.toml)"),
+    (["--seeds", "x"], "learning: --seeds 'x' is invalid"),
+])
+def test_bad_input_is_one_line_and_status_2_before_any_run(extra, says, tmp_path, monkeypatch,
+                                                         capsys):
+    trained = []
+    monkeypatch.setattr(learning, "run_one", lambda *a, **k: trained.append(a))
+    argv = [*_two_tiny_seeds(tmp_path / "results", tmp_path / "runs"), *extra]
+    with pytest.raises(SystemExit) as stop:
+        learning._main(argv)
+    assert stop.value.code == 2 and trained == []
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err

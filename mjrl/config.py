@@ -67,6 +67,9 @@ class TrainConfig:
     max_log_std: float = _f(2.0, "upper bound of the policy's log standard deviation")
     log_std_lr: float = _f(0.0, "learning rate of the state-independent log std (adam, sgd); "
                            "0 = lr; scaled by lr_schedule like lr")
+    noise_correlation: float = _f(0.0, "phi of exploration noise correlated in time, "
+                                  "e_h = phi e_(h-1) + sqrt(1 - phi^2) xi_h (an AR(1) "
+                                  "process; mlp policy, adam or sgd); 0 = white noise")
     state_dependent_std: bool = _f(False, "log std from a linear head on the policy's last "
                                    "hidden layer instead of a free vector (not open-loop)")
     estimator: str = _f("advantage", "gradient form: total (c(tau) x all scores), cost-to-go, "
@@ -135,6 +138,16 @@ class TrainConfig:
              "npg has no learning rates; set log_std_lr = 0 with --optimizer npg")
         need(self.log_std_lr == 0 or not self.state_dependent_std, "log_std_lr",
              "a state-dependent std has no separate log-std parameter; set log_std_lr = 0")
+        need(0.0 <= self.noise_correlation < 1.0, "noise_correlation",
+             "it must lie in [0, 1) (0 = white noise)")
+        if self.noise_correlation:
+            need(self.policy == "mlp", "noise_correlation",
+                 "correlated noise applies to --policy mlp only; set it to 0")
+            need(self.optimizer != "npg", "noise_correlation",
+                 "npg's KL step assumes white noise; use --optimizer adam or sgd")
+            need(not self.state_dependent_std, "noise_correlation",
+                 "correlated noise needs a state-independent std; set state_dependent_std "
+                 "false")
         need(self.npg_delta > 0, "npg_delta", "the KL step size must be positive")
         need(self.npg_cg_iters >= 1, "npg_cg_iters", "it must be at least 1")
         need(self.npg_damping >= 0, "npg_damping", "it must be 0 or more")

@@ -300,6 +300,72 @@ class GaussianMLP(GaussianPolicy):
         return out
 
 
+class CorrelatedGaussianMLP(GaussianMLP):
+    """`GaussianMLP` whose exploration noise is correlated in time, an AR(1) process:
+
+        a_h = mu(o_h) + sigma e_h,   e_0 = xi_0,   e_h = phi e_{h-1} + sqrt(1 - phi^2) xi_h
+
+    with xi_h ~ N(0, I) white, so that every e_h ~ N(0, I) and corr(e_h, e_{h+k}) =
+    phi^k (a correlation time of -1 / ln phi control steps). White noise at a short
+    control step averages out in the plant's motion; correlated noise of the same
+    sigma moves it further. Given the history the action is Gaussian, so the density
+    stays analytic:
+
+        pi(a_h | tau_h) = N(mu(o_h) + phi (a_{h-1} - mu(o_{h-1})), sigma^2 (1 - phi^2))
+
+    for h >= 1, and N(mu(o_0), sigma^2) at h = 0: a policy with memory (the last
+    residual), whose log-probability depends on theta through mu(o_h) and
+    mu(o_{h-1}). `log_prob` takes time-major ``[H, N, .]`` sequences from h = 0.
+    The deterministic policy (evaluation, recordings) is mu(o_h), as for
+    `GaussianMLP`; `act` samples the marginal N(mu(o), sigma^2) of one step.
+    sigma is state-independent. There is no analytic `score`: the training update
+    differentiates `log_prob` with autograd, as it does for every policy.
+    """
+
+    sequential = True
+
+    def __init__(self, obs_dim: int, act_dim: int, noise_correlation: float, **kw):
+        if not 0.0 < noise_correlation < 1.0:
+            raise ValueError("noise_correlation must lie in (0, 1)")
+        if kw.get("state_dependent_std"):
+            raise ValueError("correlated noise needs a state-independent sigma")
+        super().__init__(obs_dim, act_dim, **kw)
+        self.phi = float(noise_correlation)
+
+    @torch.no_grad()
+    def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
+        """a_h and the memory e_h (None until the first stochastic step)."""
+        mean, _ = self.mean_features(obs)
+        if deterministic:
+            return mean, memory
+        if noise is None:
+            noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        e = noise if h == 0 else self.phi * memory + math.sqrt(1.0 - self.phi ** 2) * noise
+        return mean + torch.exp(self.log_std) * e, e
+
+    def conditional(self, obs: torch.Tensor, action: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, log sigma) of pi(a_h | tau_h), each ``[H, N, act_dim]``."""
+        if obs.dim() != 3:
+            raise ValueError("correlated noise: log_prob takes time-major sequences "
+                             "[H, N, obs_dim] starting at h = 0")
+        mu, log_std = self.distribution(obs)
+        resid = action - mu
+        mean = mu + self.phi * torch.cat([torch.zeros_like(resid[:1]), resid[:-1]])
+        shrink = torch.full((obs.shape[0], 1, 1), 0.5 * math.log1p(-self.phi ** 2),
+                            dtype=mu.dtype)
+        shrink[0] = 0.0
+        return mean, (log_std + shrink).expand_as(mean)
+
+    def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        mean, log_std = self.conditional(obs, action)
+        return gaussian_log_prob(action, mean, log_std)
+
+    def score(self, obs, action):
+        raise NotImplementedError("CorrelatedGaussianMLP has no analytic score; "
+                                  "differentiate log_prob")
+
+
 class GaussianLinear(GaussianMLP):
     """An affine policy mu(o) = W o + b: `GaussianMLP` with no hidden layer."""
 
@@ -524,12 +590,18 @@ def make_policy(kind: str, obs_dim: int, act_dim: int, horizon: int, *,
                 hidden: tuple[int, ...] = (64, 64), activation: str = "tanh",
                 init_log_std: float = -0.5, min_log_std: float = -5.0,
                 max_log_std: float = 2.0, state_dependent_std: bool = False,
-                rnn_size: int = 64) -> GaussianPolicy:
-    """Build the policy class named ``kind`` (one of `POLICIES`)."""
+                rnn_size: int = 64, noise_correlation: float = 0.0) -> GaussianPolicy:
+    """Build the policy class named ``kind`` (one of `POLICIES`); an "mlp" with
+    ``noise_correlation`` phi > 0 is a `CorrelatedGaussianMLP`."""
     std = dict(init_log_std=init_log_std, min_log_std=min_log_std, max_log_std=max_log_std)
     if kind == "open-loop":
         return OpenLoopGaussian(obs_dim, act_dim, horizon, **std)
     std["state_dependent_std"] = state_dependent_std
+    if noise_correlation and kind != "mlp":
+        raise ValueError("noise_correlation applies to the mlp policy only")
+    if kind == "mlp" and noise_correlation:
+        return CorrelatedGaussianMLP(obs_dim, act_dim, noise_correlation, hidden=tuple(hidden),
+                                     activation=activation, **std)
     if kind == "mlp":
         return GaussianMLP(obs_dim, act_dim, tuple(hidden), activation, **std)
     if kind == "linear":

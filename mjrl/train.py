@@ -169,7 +169,7 @@ def build(config: TrainConfig) -> Learner:
                          init_log_std=config.init_log_std, min_log_std=config.min_log_std,
                          max_log_std=config.max_log_std,
                          state_dependent_std=config.state_dependent_std,
-                         rnn_size=config.rnn_size)
+                         rnn_size=config.rnn_size, noise_correlation=config.noise_correlation)
     baseline = make_baseline(config.baseline, task.obs_dim, horizon, discount,
                              hidden=tuple(config.baseline_hidden), lr=config.baseline_lr,
                              epochs=config.baseline_epochs, reg=config.baseline_reg,

@@ -12,7 +12,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from mjrl.config import TrainConfig, coerce, fit_task_defaults, for_task, read_toml
-from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted
+from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted, user_error_exit
 
 
 class _Parser(argparse.ArgumentParser):
@@ -317,9 +317,8 @@ def cmd_bench(args) -> int:
     try:
         runpy.run_path(str(script), run_name="__main__")
     except SystemExit as exc:
-        if isinstance(exc.code, str):  # a message Python would print at the top level
-            print(" ".join(exc.code.split()), file=sys.stderr)
-            return 2
+        if isinstance(exc.code, str):  # a message: `main` prints it, status 2
+            raise
         return int(exc.code or 0)
     finally:
         sys.argv = argv
@@ -333,11 +332,8 @@ def main(argv: list[str] | None = None) -> int:
                 "replay": cmd_replay, "tasks": cmd_tasks, "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
-    try:
-        return commands[args.command](args)
-    except MjrlError as exc:
-        print(f"mjrl: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+    try:  # a MjrlError (or a benchmark's SystemExit message) is one line, status 2
+        return user_error_exit("mjrl", lambda _: commands[args.command](args))
     except TrainingInterrupted as exc:
         print(f"mjrl: {exc.message}", file=sys.stderr)
         return exc.exit_code

@@ -227,9 +227,11 @@ class PhysicsLimit:
         pass
 
 
-def _native_rate(task, data, state, act: np.ndarray) -> float:
-    """Env steps per second of one-thread native stepping: the n episodes starting
-    at ``state`` ([n]), each holding action ``act[i, h]`` ([n, H, nu]) for the frame skip."""
+def _native_rate(task, data, state, act: np.ndarray, threads: int = 1) -> float:
+    """Env steps per second of native stepping: the n episodes starting at ``state``
+    ([n]), each holding action ``act[i, h]`` ([n, H, nu]) for the frame skip; one
+    ``MjData`` on the calling thread, or ``threads`` of them on rollout's pool (one
+    episode per work item)."""
     m, fs = task.model, task.frame_skip
     n, H = act.shape[0], act.shape[1]
     nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -238,9 +240,10 @@ def _native_rate(task, data, state, act: np.ndarray) -> float:
     control = np.repeat(np.asarray(act, dtype=np.float64), fs, axis=1)
     out = np.zeros((n, H * fs, nstate))
     sensor = np.zeros((n, H * fs, m.nsensordata))
-    with mj_rollout.Rollout(nthread=0) as pool:
+    datas = [data] if threads <= 1 else [mujoco.MjData(m) for _ in range(threads)]
+    with mj_rollout.Rollout(nthread=0 if threads <= 1 else threads) as pool:
         t = time.perf_counter()
-        pool.rollout([m] * n, [data], x0, control, skip_checks=True, nstep=H * fs,
+        pool.rollout([m] * n, datas, x0, control, skip_checks=True, nstep=H * fs,
                      state=out, sensordata=sensor, chunk_size=1)
         dt = time.perf_counter() - t
     return n * H / dt
@@ -256,15 +259,15 @@ class WorkloadLimit:
     random-action episode instead.
     """
 
-    def __init__(self, sampler: MjrlSampler):
-        self.sampler = sampler
+    def __init__(self, sampler: MjrlSampler, threads: int = 1):
+        self.sampler, self.threads = sampler, threads
         self.data = mujoco.MjData(sampler.task.model)
 
     def run(self) -> float:
         task = self.sampler.task
         seed, act = self.sampler.last
         state = task.initial_batch(np.random.default_rng(seed), act.shape[1])  # as sim.reset
-        return _native_rate(task, self.data, state, act.transpose(1, 0, 2))
+        return _native_rate(task, self.data, state, act.transpose(1, 0, 2), self.threads)
 
     def close(self):
         pass
@@ -321,6 +324,8 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
         methods["envpool"] = EnvPoolSync(task, gym_id, n, threads, seconds)
     methods["limit"] = WorkloadLimit(methods["mjrl"])
     methods["limit (long episode)"] = PhysicsLimit(task, seconds)
+    if threads > 1:  # what the threads deliver natively: the machine's real ceiling
+        methods["native threads"] = WorkloadLimit(methods["mjrl"], threads)
     cpu = {}
     try:
         rates = interleaved(methods, repeats, cpu)
@@ -330,7 +335,7 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
     for k in ("limit", "limit (long episode)"):
         rates[k] = [r * threads for r in rates[k]]
     ratios = {}
-    for peer in ("gymnasium", "envpool", "limit", "limit (long episode)"):
+    for peer in ("gymnasium", "envpool", "limit", "limit (long episode)", "native threads"):
         if peer in rates:
             ratios[peer] = [a / b for a, b in zip(rates["mjrl"], rates[peer], strict=True)]
             if "mjrl (batch engine)" in rates:
@@ -345,6 +350,8 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
                  f"x {threads}",
         "limit (long episode)": f"physics limit (one long random-action episode, 1-thread "
                                 f"native mj_step) x {threads}",
+        "native threads": f"mjrl's episodes replayed natively on {threads} threads (rollout's "
+                          f"pool, no Python in the loop)",
     }
     print(f"\n## {kind}: {task.name} ({Path(str(task.xml)).name}, frame skip {task.frame_skip}), "
           f"N = {n}, {threads} threads, {repeats} repeats of ~{seconds:g} s per method\n")

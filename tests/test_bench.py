@@ -18,12 +18,14 @@ def test_main_table_measures_every_method(capsys):
     result = throughput.main_table("half-cheetah", 4, 2, repeats=2, seconds=0.02, engines=True,
                                    envpool_ok=ok, envpool_msg=msg)
     out = capsys.readouterr().out
-    expected = {"mjrl", "mjrl (batch engine)", "gymnasium", "limit", "limit (long episode)"}
+    expected = {"mjrl", "mjrl (batch engine)", "gymnasium", "limit", "limit (long episode)",
+                "native threads"}  # threads > 1: the native 2-thread replay too
     expected |= {"envpool"} if ok else set()
     assert set(result["rates"]) == expected
     for rates in result["rates"].values():
         assert len(rates) == 2 and all(np.isfinite(r) and r > 0 for r in rates)
     assert "mjrl / gymnasium" in out and "mjrl / limit" in out
+    assert "mjrl / native threads" in out and "replayed natively on 2 threads" in out
     assert "replayed" in out  # the like-for-like limit: mjrl's own episodes
     assert result["limit_workload"]["episodes"] == 4 and result["limit_workload"]["seed"] >= 1
     assert ("mjrl / envpool" in out) and (ok or "n/a" in out)

@@ -1,0 +1,190 @@
+"""Reference controllers: how low a smooth-cost task's episode cost can go.
+
+`bench/learning.py` reports each trained policy's deterministic episode cost as a
+fraction of the initial policy's. That fraction says how much training helped, not
+whether the task is solved. For the built-in tasks whose goal is an equilibrium
+(cart-pole balance, point-mass reach) a discrete-time LQR controller gives the
+yardstick: the task's control-step map x' = F(x, u) is linearized at the goal by
+central finite differences of MuJoCo's own stepping, the task's cost by its
+finite-difference Hessian there, and u = clip(-K (x - x*)) is rolled out on the
+benchmark's evaluation states (seed 12345, as ``mjrl eval``) and costed by the task's
+own `transition_cost`. The swing-up tasks have no such linear reference.
+
+    python bench/reference.py                 # or: mjrl bench reference
+    python bench/reference.py --episodes 20
+
+Prints, per task, the reference's mean episode cost next to the initial (untrained)
+policy's, so a trained policy's cost can be read against both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import scipy.linalg
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from mjrl import registry  # noqa: E402
+from mjrl.task import State, Task  # noqa: E402
+
+EVAL_SEED = 12345  # mjrl.train.evaluate's default: the benchmark's evaluation states
+
+
+def _goal_cartpole(qpos: np.ndarray) -> np.ndarray:
+    """Upright pole over the rail's centre, at rest (theta = 0 mod 2 pi)."""
+    return np.zeros_like(qpos)
+
+
+def _goal_pointmass(qpos: np.ndarray) -> np.ndarray:
+    """The puck on its target (qpos = (p, g)); the target does not move."""
+    goal = qpos.copy()
+    goal[..., :2] = qpos[..., 2:]
+    return goal
+
+
+GOALS = {"cartpole-balance": _goal_cartpole, "point-mass-reach": _goal_pointmass}
+
+
+def _wrap(task: Task, dq: np.ndarray) -> np.ndarray:
+    """qpos differences with hinge angles wrapped to (-pi, pi]."""
+    m = task.model
+    out = dq.copy()
+    for j in range(m.njnt):
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
+            a = m.jnt_qposadr[j]
+            out[..., a] = np.angle(np.exp(1j * out[..., a]))
+    return out
+
+
+def linearize(task: Task, qpos0: np.ndarray, eps: float = 1e-6):
+    """(A, B): the control-step map's Jacobians at (qpos0, qvel = 0, u = 0)."""
+    m, d = task.model, mujoco.MjData(task.model)
+    nq, nv, nu = m.nq, m.nv, m.nu
+
+    def step(x, u):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = x[:nq], x[nq:], u
+        for _ in range(task.frame_skip):
+            mujoco.mj_step(m, d)
+        return np.concatenate([d.qpos, d.qvel])
+
+    x0, u0 = np.concatenate([qpos0, np.zeros(nv)]), np.zeros(nu)
+    A = np.stack([(step(x0 + eps * e, u0) - step(x0 - eps * e, u0)) / (2 * eps)
+                  for e in np.eye(nq + nv)], axis=1)
+    B = np.stack([(step(x0, u0 + eps * e) - step(x0, u0 - eps * e)) / (2 * eps)
+                  for e in np.eye(nu)], axis=1)
+    return A, B
+
+
+def cost_hessians(task: Task, qpos0: np.ndarray, h: float = 1e-3):
+    """(Q, R): the finite-difference Hessians of the task's cost c(x, u) at the goal."""
+    m = task.model
+    nq, nv, nu = m.nq, m.nv, m.nu
+    n = nq + nv + nu
+
+    def c(z):
+        state = State(qpos=z[None, :nq], qvel=z[None, nq:nq + nv],
+                      act=np.zeros((1, m.na)), sensordata=np.zeros((1, m.nsensordata)),
+                      time=np.zeros(1), step=0)
+        return float(task.cost(state, z[None, nq + nv:])[0])
+
+    z0 = np.concatenate([qpos0, np.zeros(nv + nu)])
+    E = np.eye(n) * h
+    H = np.array([[(c(z0 + E[i] + E[j]) - c(z0 + E[i] - E[j]) - c(z0 - E[i] + E[j])
+                    + c(z0 - E[i] - E[j])) / (4 * h * h) for j in range(n)] for i in range(n)])
+    H = 0.5 * (H + H.T)
+    return H[:nq + nv, :nq + nv], H[nq + nv:, nq + nv:]
+
+
+def _free(task: Task) -> np.ndarray:
+    """State indices (into (qpos, qvel)) of every coordinate but the goal joints'."""
+    m = task.model
+    if m.nq != m.nv:
+        raise ValueError(f"{task.name}: the reference needs nq == nv (no free or ball joints)")
+    dofs = np.setdiff1d(np.arange(m.nv), task.goal_dofs())
+    return np.concatenate([dofs, m.nq + dofs])
+
+
+def lqr_gain(task: Task, qpos0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, free): the infinite-horizon discrete LQR gain on the free coordinates.
+
+    The goal joints' coordinates have no dynamics and cannot be controlled; the
+    cost couples them to the rest only through the error, so they are dropped."""
+    A, B = linearize(task, qpos0)
+    Q, R = cost_hessians(task, qpos0)
+    free = _free(task)
+    A, B, Q = A[np.ix_(free, free)], B[free], Q[np.ix_(free, free)]
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A), free
+
+
+def lqr_episode_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.ndarray:
+    """Episode costs of the LQR controller on the evaluation states of ``seed``.
+
+    The gain is computed at one goal (the first episode's) and applied to every
+    episode's error x - x*: the goals differ only in coordinates the dynamics do
+    not depend on (the point mass's target; the cart's position on the rail away
+    from its limits).
+    """
+    goal = GOALS[task.name]
+    sim = task.make_sim(episodes, nthread=1)
+    try:
+        state = sim.reset(np.random.default_rng(seed))
+        K, free = lqr_gain(task, goal(np.asarray(state.qpos[0])))
+        lo, hi = task.model.actuator_ctrlrange.T
+        total = np.zeros(episodes)
+        for _ in range(task.horizon):
+            err = np.concatenate([_wrap(task, state.qpos - goal(state.qpos)), state.qvel], 1)
+            u = np.clip(-err[:, free] @ K.T, lo, hi)
+            nxt = sim.step(u)
+            total += task.transition_cost(state, u, nxt)
+            state = nxt
+        return total
+    finally:
+        sim.close()
+
+
+def initial_policy_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.ndarray:
+    """The untrained deterministic policy's episode costs (as the benchmark's first point)."""
+    from mjrl.config import for_task
+    from mjrl.train import build, evaluate
+
+    learner = build(for_task(task.name, seed=0))
+    return evaluate(learner, episodes, seed=seed, threads=1).episode_cost.double().numpy()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mjrl bench reference",
+        description="LQR reference controllers for the equilibrium tasks: the episode cost "
+                    "a solved task reaches, on the learning benchmark's evaluation states.")
+    p.add_argument("--episodes", type=int, default=10,
+                   help="evaluation episodes (default: 10, as bench/learning.py)")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1:
+        raise SystemExit(f"reference: --episodes {args.episodes} is invalid: "
+                         "it must be at least 1")
+    print("| task | reference | reference episode cost | initial policy's | reference / "
+          "initial |\n|---|---|---|---|---|")
+    for name in GOALS:
+        task = registry.make(name)
+        ref = lqr_episode_costs(task, args.episodes)
+        init = initial_policy_costs(task, args.episodes)
+        print(f"| {name} | LQR at the goal | {ref.mean():.3g} (max {ref.max():.3g}) | "
+              f"{init.mean():.3g} | {ref.mean() / init.mean():.4f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    from mjrl.errors import user_error_exit
+
+    sys.exit(user_error_exit("bench/reference.py", main))

@@ -1,0 +1,47 @@
+"""The LQR reference controllers of bench/reference.py solve their tasks."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mjrl import registry
+
+BENCH = Path(__file__).resolve().parent.parent / "bench"
+sys.path.insert(0, str(BENCH))
+
+import reference  # noqa: E402
+
+
+def test_lqr_balances_the_cartpole():
+    task = registry.make("cartpole-balance")
+    costs = reference.lqr_episode_costs(task, 4)
+    assert costs.shape == (4,)
+    # balanced from every start: the pole hanging costs ~1 per step, 250 steps
+    assert costs.max() < 2.0
+    initial = reference.initial_policy_costs(task, 4)
+    assert costs.mean() < 0.01 * initial.mean()
+
+
+def test_lqr_reaches_the_point_mass_target():
+    task = registry.make("point-mass-reach")
+    K, free = reference.lqr_gain(task, np.zeros(task.model.nq))
+    assert K.shape == (task.model.nu, 4) and list(free) == [0, 1, 4, 5]  # no goal coordinates
+    costs = reference.lqr_episode_costs(task, 4)
+    assert costs.mean() < 0.2 * reference.initial_policy_costs(task, 4).mean()
+
+
+def test_linearization_of_the_upright_cartpole():
+    """Cart-pole at upright: gravity tips the pole over (an unstable eigenvalue > 1)."""
+    task = registry.make("cartpole-balance")
+    A, B = reference.linearize(task, np.zeros(2))
+    assert np.abs(np.linalg.eigvals(A)).max() > 1.0
+    assert B[2, 0] > 0  # a push accelerates the cart forward
+
+
+def test_bad_episodes_is_one_line_and_status_2():
+    r = subprocess.run([sys.executable, str(BENCH / "reference.py"), "--episodes", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip() == "reference: --episodes 0 is invalid: it must be at least 1"

@@ -47,8 +47,8 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
 
 
 def _two_tiny_seeds(out: Path, runs: Path) -> list[str]:
-    """Two seeds of pendulum-swingup, two iterations of 4 x 20 steps each."""
-    return ["--tasks", "pendulum-swingup", "--env-steps", "160", "--seeds", "0,1",
+    """Two seeds of point-mass-reach, two iterations of 4 x 20 steps each."""
+    return ["--tasks", "point-mass-reach", "--env-steps", "160", "--seeds", "0,1",
             "--out", str(out), "--runs-dir", str(runs), "--eval-episodes", "2",
             "--curve-points", "2", "--threads", "1", "--set", "batch_episodes=4",
             "--set", "horizon=20", "--set", "record_every=0"]
@@ -62,7 +62,7 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     full = learning.main(argv)
     saved = json.loads((out / "learning.json").read_text())
     # as if interrupted during seed 1: only seed 0 was saved
-    saved["runs"]["pendulum-swingup"] = saved["runs"]["pendulum-swingup"][:1]
+    saved["runs"]["point-mass-reach"] = saved["runs"]["point-mass-reach"][:1]
     (out / "learning.json").write_text(json.dumps(saved))
     trained = []
     real = learning.run_one
@@ -71,14 +71,14 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
                         or real(task, steps, seed, *a, **k))
     again = learning.main([*argv, "--resume"])
     assert trained == [1]
-    assert [r["curve"] for r in again["pendulum-swingup"]] == \
-        [r["curve"] for r in full["pendulum-swingup"]]
+    assert [r["curve"] for r in again["point-mass-reach"]] == \
+        [r["curve"] for r in full["point-mass-reach"]]
     text = (out / "learning.md").read_text()
     assert "1 of 2 runs were carried over" in text
     assert "--resume" not in text.split("Reproduce with")[1].split("\n")[0]
     # a run saved before a config option existed matches that option at its default
     saved = json.loads((out / "learning.json").read_text())
-    for r in saved["runs"]["pendulum-swingup"]:
+    for r in saved["runs"]["point-mass-reach"]:
         assert r["config"].pop("log_std_lr") == 0.0
     (out / "learning.json").write_text(json.dumps(saved))
     trained.clear()
@@ -109,7 +109,7 @@ def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("learning: interrupted by SIGINT") and "--resume" in err[-1]
     saved = json.loads((out / "learning.json").read_text())
-    assert [r["seed"] for r in saved["runs"]["pendulum-swingup"]] == [0]
+    assert [r["seed"] for r in saved["runs"]["point-mass-reach"]] == [0]
 
 
 @pytest.mark.parametrize("extra, says", [
@@ -117,7 +117,7 @@ def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, ca
     (["--set", "foo=1"], "learning: error: --set: unknown config key 'foo'"),
     (["--set", "batch_episodes=0"], "batch_episodes = 0 is invalid"),
     # half-cheetah's tuned optimizer is npg, whose step lr does not set
-    (["--tasks", "pendulum-swingup,half-cheetah", "--set", "lr=0.01"],
+    (["--tasks", "point-mass-reach,half-cheetah", "--set", "lr=0.01"],
      "--set lr has no effect on half-cheetah, whose optimizer is npg (from "
      "tasks/half-cheetah.toml)"),
     (["--seeds", "x"], "learning: --seeds 'x' is invalid"),

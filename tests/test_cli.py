@@ -43,7 +43,7 @@ def test_close_task_name_is_suggested(run_mjrl):
 
 
 def test_bad_values_and_unknown_keys(run_mjrl, tmp_path):
-    proc = run_mjrl("train", "--lr", "-1")
+    proc = run_mjrl("train", "point-mass-reach", "--lr", "-1")
     assert proc.returncode == 2 and "lr" in proc.stderr and "positive" in proc.stderr
     (tmp_path / "bad.toml").write_text("[train]\nlearning_rate = 0.1\n")
     proc = run_mjrl("train", "--config", "bad.toml")

@@ -151,7 +151,8 @@ def test_unknown_option_suggests_closest(mjrl_main):
     ("--activation", "sigmoid", ["activation = 'sigmoid' is invalid", "tanh, relu, elu"]),
 ])
 def test_value_out_of_range(mjrl_main, tmp_path, flag, value, needles):
-    one_line_error(mjrl_main("train", "pendulum-swingup", *TINY, flag, value), *needles)
+    # point-mass-reach trains with Adam, so --lr is a value it uses
+    one_line_error(mjrl_main("train", "point-mass-reach", *TINY, flag, value), *needles)
     assert not (tmp_path / "runs").exists()
 
 

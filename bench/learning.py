@@ -24,9 +24,11 @@ Writes into ``--out`` (default docs/results/):
 
 Every finished run is saved in ``learning.json`` at once. An interrupted invocation
 is continued by running the same command with ``--resume``: the runs it would train
-identically (same command, task, seed and config) are taken from ``learning.json``,
-the others are trained. The runs are seeded, so the table is the one an uninterrupted
-invocation would write; it says how many runs were carried over.
+identically (same task, seed, budget, config and ``--curve-points``) are taken from
+``learning.json``, the others are trained. The runs are seeded, so the table is the
+one an uninterrupted invocation would write; it says how many runs were carried over.
+The same holds after changing the command, say one task's budget or tuned defaults:
+only the runs that change are trained again.
 
     python bench/learning.py --tasks pendulum-swingup --env-steps 200000 --seeds 0,1,2
     mjrl bench learning --tasks reacher,point-mass-reach --env-steps 100000,50000
@@ -225,8 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--resume", action="store_true",
                    help="reuse the finished runs saved in --out's learning.json that this "
-                        "command would train identically (same task, seed and config), and "
-                        "train the rest: continues an interrupted invocation")
+                        "command would train identically (same task, seed, budget, config "
+                        "and --curve-points), and train the rest: continues an interrupted "
+                        "invocation, or one whose command or task defaults changed since")
     p.add_argument("--screenshots", action="store_true",
                    help="render screenshot-<task>.png of seed 0's final policy (needs Vulkan)")
     p.add_argument("--screenshot-step", type=int, default=None,
@@ -262,9 +265,10 @@ def main(argv: list[str] | None = None) -> dict:
     if args.resume and saved_path.exists():
         try:
             saved = json.loads(saved_path.read_text())
-            if saved["command"] == command:  # runs of another command are never mixed in
-                carried = {(r["task"], r["seed"]): r for rs in saved["runs"].values()
-                           for r in rs}
+            # any saved run this command would train identically: the same config
+            # (task, seed, budget, every option) and the same evaluation marks
+            carried = {(r["task"], r["seed"]): r for rs in saved["runs"].values() for r in rs
+                       if len(r["curve"]) == args.curve_points + 1}
         except (ValueError, KeyError, TypeError) as exc:
             raise SystemExit(f"learning: --resume: {saved_path} is unreadable ({exc}); "
                              "move it away to start afresh") from None

@@ -127,7 +127,11 @@ class MjrlSampler:
         dt = time.perf_counter() - t
         self.diverged = int(traj.diverged.sum())
         self.last = (self.seed, traj.act.numpy())  # the workload, for WorkloadLimit
-        return self.n * self.horizon / dt
+        # the env steps the episodes ran: with terminations (InvertedPendulum) the
+        # sampler stops once every episode has ended, and the steps after an
+        # episode's end are not env steps (gymnasium and EnvPool reset and go on)
+        self.env_steps = int(traj.mask.sum())
+        return self.env_steps / dt
 
     def close(self):
         self.sim.close()

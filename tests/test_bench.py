@@ -74,3 +74,15 @@ def test_bad_options_are_one_line_and_status_2(argv, says, capsys):
     # `mjrl bench throughput` prints the same line (runpy ends at the script's sys.exit)
     assert main(["bench", "throughput", *argv]) == 2
     assert capsys.readouterr().err.strip() == err[0]
+
+
+def test_mjrl_rate_counts_only_the_steps_episodes_ran():
+    """InvertedPendulum episodes terminate: the sampler stops once all have ended, and
+    the rate counts the env steps run, not N x horizon."""
+    task = throughput.bench_task("cartpole")
+    sampler = throughput.MjrlSampler(task, 8, 1, seconds=0.02)
+    sampler.horizon = 1000
+    sampler.run()
+    # the untrained policy drops the pole long before 1000 steps
+    assert 8 <= sampler.env_steps < 8 * 1000
+    sampler.close()

@@ -92,6 +92,31 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     assert trained == [0, 1]
 
 
+def test_resume_after_a_changed_command_retrains_only_the_changed_runs(tmp_path,
+                                                                       monkeypatch):
+    """A new budget for one task retrains that task only; another --curve-points, whose
+    evaluation marks are not in the config, retrains everything."""
+    out, runs = tmp_path / "results", tmp_path / "runs"
+    argv = _two_tiny_seeds(out, runs)
+    learning.main(argv)
+    trained = []
+    real = learning.run_one
+    monkeypatch.setattr(learning, "run_one",
+                        lambda task, steps, seed, *a, **k: trained.append((task, seed))
+                        or real(task, steps, seed, *a, **k))
+    two = [*argv, "--tasks", "point-mass-reach,reacher", "--env-steps", "160,80"]
+    learning.main([*two, "--resume"])
+    assert trained == [("reacher", 0), ("reacher", 1)]  # point-mass-reach carried over
+    text = (out / "learning.md").read_text()
+    assert "2 of 4 runs were carried over" in text
+    trained.clear()
+    learning.main([*two[:-2], "--env-steps", "160,160", "--resume"])
+    assert trained == [("reacher", 0), ("reacher", 1)]  # reacher's budget changed
+    trained.clear()
+    learning.main([*two, "--curve-points", "3", "--resume"])
+    assert len(trained) == 4
+
+
 def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, capsys):
     out = tmp_path / "results"
     argv = _two_tiny_seeds(out, tmp_path / "runs")

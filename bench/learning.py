@@ -302,8 +302,8 @@ def main(argv: list[str] | None = None) -> dict:
         text = table(runs, command)
         if reused:
             text += (f"{reused} of {len(tasks) * len(seeds)} runs were carried over from an "
-                     "earlier, interrupted invocation of this command (continued with "
-                     "`--resume`); every run's wall-clock is its own.\n")
+                     "earlier invocation (`--resume`: each is a run this command trains "
+                     "identically); every run's wall-clock is its own.\n")
         elapsed = time.perf_counter() - t0
         text += ((f"Total wall-clock of the invocation: {elapsed:.0f} s.\n" if not reused else
                   f"Wall-clock of the resumed invocation: {elapsed:.0f} s.\n") if done

@@ -128,8 +128,8 @@ def lqr_episode_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.nd
 
     The gain is computed at one goal (the first episode's) and applied to every
     episode's error x - x*: the goals differ only in coordinates the dynamics do
-    not depend on (the point mass's target; the cart's position on the rail away
-    from its limits).
+    not depend on (the point mass's target; the cart-pole's goal is always upright
+    at the centre).
     """
     goal = GOALS[task.name]
     sim = task.make_sim(episodes, nthread=1)

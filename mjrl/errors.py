@@ -46,8 +46,10 @@ class TrainingError(MjrlError):
 
 class RecordingError(MjrlError):
     """A recording (.rrd) that is missing or unreadable, or a replay that cannot render."""
+
+
 def user_error_exit(prog: str, main, argv=None) -> int:
-    """Run a benchmark script's ``main(argv)`` as the CLI runs a command: a `MjrlError`
+    """Run ``main(argv)`` (the CLI's command, or a benchmark script's ``main``): a `MjrlError`
     (an unknown task, a bad ``--set``) or a ``SystemExit`` carrying a message becomes
     that message on one line of stderr and the exit status 2, without a traceback.
     Returns the exit status: ``main``'s own if it returns an int, else 0."""

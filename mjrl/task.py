@@ -98,6 +98,10 @@ class Task:
         horizon: H, the number of control steps in an episode.
         frame_skip: physics steps per control step; control dt =
             ``frame_skip * model.opt.timestep``.
+        total_mass: if set, the compiled model's masses and inertias are scaled
+            so the bodies weigh this much in all (``mj_setTotalmass`` and
+            ``mj_setConst``): what MJCF's deprecated ``settotalmass`` compiler
+            attribute did, without its warning at every load.
         discount: gamma in [0, 1]; 1 means the plain finite-horizon sum.
         benchmark: name of the published benchmark this task mirrors, or None.
         description: one line for ``mjrl tasks``.
@@ -119,6 +123,7 @@ class Task:
     xml: str | Path = ""
     horizon: int = 1000
     frame_skip: int = 1
+    total_mass: float | None = None
     discount: float = 0.99
     benchmark: str | None = None
     description: str = ""
@@ -129,7 +134,11 @@ class Task:
     @cached_property
     def model(self) -> mujoco.MjModel:
         """The compiled MuJoCo model (x' = f(x, a))."""
-        return load_model(self.xml, type(self))
+        model = load_model(self.xml, type(self))
+        if self.total_mass is not None:
+            mujoco.mj_setTotalmass(model, float(self.total_mass))
+            mujoco.mj_setConst(model, mujoco.MjData(model))
+        return model
 
     @cached_property
     def dt(self) -> float:

@@ -2,7 +2,9 @@
 
 ``half-cheetah``, ``hopper``, ``walker2d`` and ``swimmer`` reproduce
 HalfCheetah-v5, Hopper-v5, Walker2d-v5 and Swimmer-v5 with gymnasium's default
-arguments: the same MJCF (copied verbatim beside this module), frame skip,
+arguments: the same MJCF (copied verbatim beside this module, except that
+half_cheetah.xml drops ``settotalmass="14"``, deprecated in MuJoCo 4 and
+applied after compiling instead: `Task.total_mass`), frame skip,
 reset noise, observation, reward and termination, so a return here is a return
 there. A test steps each mirror and gymnasium's own env from the same states
 and compares observations, costs and terminations.
@@ -97,6 +99,7 @@ class HalfCheetah(GymLocomotion):
     name = "half-cheetah"
     xml = "half_cheetah.xml"
     frame_skip = 5
+    total_mass = 14.0  # gymnasium's XML has settotalmass="14" (deprecated in MuJoCo 4)
     benchmark = "gymnasium HalfCheetah-v5"
     description = "gymnasium HalfCheetah-v5 mirror: run forward (cost = -reward)"
     ctrl_weight = 0.1

@@ -103,7 +103,11 @@ def test_gym_mirror_spec_and_reset_equal_gymnasium(name, env_id):
     task = registry.make(name)
     u = gym.make(env_id).unwrapped
     xml = Path(u.fullpath).read_bytes()
+    if task.total_mass is not None:  # the deprecated attribute, applied after compiling
+        xml = xml.replace(f' settotalmass="{task.total_mass:g}"'.encode(), b"", 1)
     assert (TASKS_DIR / task.xml).read_bytes() == xml, "MJCF must be gymnasium's, verbatim"
+    for field in ("body_mass", "body_inertia", "dof_invweight0", "actuator_acc0"):
+        np.testing.assert_array_equal(getattr(task.model, field), getattr(u.model, field))
     assert task.frame_skip == u.frame_skip and task.dt == u.dt
     assert task.horizon == gym.spec(env_id).max_episode_steps == 1000
     assert task.benchmark == f"gymnasium {env_id}"
@@ -115,6 +119,18 @@ def test_gym_mirror_spec_and_reset_equal_gymnasium(name, env_id):
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(mine.unwrapped._episode.state.qvel[0], u.data.qvel)
     mine.close()
+
+
+def test_mirror_models_load_without_mujoco_warnings(tmp_path, monkeypatch, capfd):
+    """No deprecation warning at each load, and so no MUJOCO_LOG.TXT in the user's
+    working directory (MuJoCo writes every warning there)."""
+    monkeypatch.chdir(tmp_path)
+    for name, _ in GYM_MIRRORS:
+        assert registry.make(name).model.nbody > 1
+    out, err = capfd.readouterr()
+    assert "WARNING" not in out + err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert registry.make("half-cheetah").model.body_mass.sum() == pytest.approx(14.0)
 
 
 def test_gym_reset_noise_distribution_is_batched_and_seeded():

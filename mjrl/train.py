@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import torch
 
@@ -406,6 +407,30 @@ def _writing(path: Path) -> Iterator[None]:
         raise RunDirError(f"could not write {path}: {exc.strerror or exc}; {fix}") from None
 
 
+MUJOCO_LOG = "mujoco.log"
+
+
+@contextmanager
+def _mujoco_log(path: Path) -> Iterator[None]:
+    """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
+    an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
+    directory while training, instead of MUJOCO_LOG.TXT in the working directory;
+    the previous log settings come back afterwards. MuJoCo < 4 has no such setting
+    and keeps its own file."""
+    log_config = getattr(mujoco, "MjLogConfig", None)
+    if log_config is None:
+        yield
+        return
+    previous = log_config.get()
+    current = log_config.get()
+    current.logfile = str(path)
+    current.set()
+    try:
+        yield
+    finally:
+        previous.set()
+
+
 class MetricsLog:
     """``metrics.jsonl``: one JSON object per line, one line per iteration."""
 
@@ -524,7 +549,7 @@ class Trainer:
         torch.set_num_threads(1)  # the simulator's threads own the cores
         reason = "failed"
         self._t_start = time.perf_counter()
-        with self._signals():
+        with self._signals(), _mujoco_log(self.run_dir / MUJOCO_LOG):
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             if cfg.max_env_steps:  # a step budget: the bar counts env steps
                 bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,

@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -125,8 +126,13 @@ def test_mirror_models_load_without_mujoco_warnings(tmp_path, monkeypatch, capfd
     """No deprecation warning at each load, and so no MUJOCO_LOG.TXT in the user's
     working directory (MuJoCo writes every warning there)."""
     monkeypatch.chdir(tmp_path)
-    for name, _ in GYM_MIRRORS:
-        assert registry.make(name).model.nbody > 1
+    handler = mujoco.get_mju_user_warning()  # dm_control's, once imported: absl logging
+    mujoco.set_mju_user_warning(None)
+    try:
+        for name, _ in GYM_MIRRORS:
+            assert registry.make(name).model.nbody > 1
+    finally:
+        mujoco.set_mju_user_warning(handler)
     out, err = capfd.readouterr()
     assert "WARNING" not in out + err
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

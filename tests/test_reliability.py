@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -362,9 +363,25 @@ def test_disk_full_while_writing_metrics(tmp_path):
 
 # --- faults during training ---------------------------------------------------------
 
-def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys):
-    cfg = tiny(task=DivergingPendulum.name, iterations=3, batch_episodes=8)
-    result = train(cfg, tmp_path / "run", progress=True)
+def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    before = mujoco.MjLogConfig.get().logfile
+    # dm_control, once imported (by its tasks), sends MuJoCo's warnings to absl logging
+    # instead of MuJoCo's log; without that handler they go to MuJoCo's log file
+    handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(None)
+    try:
+        cfg = tiny(task=DivergingPendulum.name, iterations=3, batch_episodes=8)
+        result = train(cfg, tmp_path / "run", progress=True)
+    finally:
+        mujoco.set_mju_user_warning(handler)
+    # MuJoCo's warnings about those episodes went to the run, not the working directory
+    # (where only the plugin check of registry.make, before the run directory exists,
+    # may have logged its one step of the task)
+    assert (tmp_path / "run" / "mujoco.log").read_text().count("Nan, Inf or huge value") > 10
+    cwd_log = tmp_path / "MUJOCO_LOG.TXT"
+    assert not cwd_log.exists() or cwd_log.read_text().count("Nan, Inf") <= 1
+    assert mujoco.MjLogConfig.get().logfile == before
     task = result.learner.task
     expected = [int((EpisodeSeeds(cfg.seed, i, 0, 8).initial_states(task).qvel > 1e11).sum())
                 for i in range(3)]

@@ -8,7 +8,9 @@ yardstick: the task's control-step map x' = F(x, u) is linearized at the goal by
 central finite differences of MuJoCo's own stepping, the task's cost by its
 finite-difference Hessian there, and u = clip(-K (x - x*)) is rolled out on the
 benchmark's evaluation states (seed 12345, as ``mjrl eval``) and costed by the task's
-own `transition_cost`. The swing-up tasks have no such linear reference.
+own `transition_cost`. The swing-up tasks have no such linear reference; for them the
+script reports the basin of the LQR controller at the upright instead (`lqr_basin`):
+how close to upright a swing-up must arrive before linear feedback can hold it.
 
     python bench/reference.py                 # or: mjrl bench reference
     python bench/reference.py --episodes 20
@@ -30,7 +32,7 @@ import scipy.linalg
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from mjrl import registry  # noqa: E402
-from mjrl.task import State, Task  # noqa: E402
+from mjrl.task import State, Task, forward_states  # noqa: E402
 
 EVAL_SEED = 12345  # mjrl.train.evaluate's default: the benchmark's evaluation states
 
@@ -110,13 +112,16 @@ def _free(task: Task) -> np.ndarray:
     return np.concatenate([dofs, m.nq + dofs])
 
 
-def lqr_gain(task: Task, qpos0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def lqr_gain(task: Task, qpos0: np.ndarray, r_scale: float = 1.0
+             ) -> tuple[np.ndarray, np.ndarray]:
     """(K, free): the infinite-horizon discrete LQR gain on the free coordinates.
 
     The goal joints' coordinates have no dynamics and cannot be controlled; the
-    cost couples them to the rest only through the error, so they are dropped."""
+    cost couples them to the rest only through the error, so they are dropped.
+    ``r_scale`` multiplies the control cost's Hessian R (gentler gains)."""
     A, B = linearize(task, qpos0)
     Q, R = cost_hessians(task, qpos0)
+    R = R * r_scale
     free = _free(task)
     A, B, Q = A[np.ix_(free, free)], B[free], Q[np.ix_(free, free)]
     P = scipy.linalg.solve_discrete_are(A, B, Q, R)
@@ -145,6 +150,58 @@ def lqr_episode_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.nd
             total += task.transition_cost(state, u, nxt)
             state = nxt
         return total
+    finally:
+        sim.close()
+
+
+# The swing-up tasks' goal: upright and at rest, in each task's angle convention.
+UPRIGHT = {"pendulum-swingup": np.array([np.pi]), "cartpole-swingup": np.zeros(2),
+           "acrobot-swingup": np.zeros(2)}
+BASIN_RADII = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
+R_SCALES = (1.0, 1e2, 1e4)
+
+
+def lqr_basin(task: Task, goal: np.ndarray, radii=BASIN_RADII, r_scales=R_SCALES,
+              tol: float = 0.05) -> tuple[float, float]:
+    """(radius, r_scale): how far from the goal an LQR controller at the goal still
+    brings the system back, the best over the control-cost scales ``r_scales``.
+
+    A radius d counts when, started at the goal displaced by d along each of the
+    +- unit directions of the free (qpos, qvel) coordinates (rad or m, and per s),
+    u = clip(-K (x - x*)) ends the task's horizon within ``tol`` of the goal in every
+    coordinate; radii are tried in increasing order. 0 means not even the smallest.
+    A swing-up must bring the state inside this radius before the balance can hold.
+    """
+    best = (0.0, float(r_scales[0]))
+    for r_scale in r_scales:
+        K, free = lqr_gain(task, goal, r_scale)
+        reached = 0.0
+        for d in radii:
+            if not _lqr_recovers(task, goal, K, free, d, tol):
+                break
+            reached = d
+        if reached > best[0]:
+            best = (reached, float(r_scale))
+    return best
+
+
+def _lqr_recovers(task: Task, goal, K, free, d: float, tol: float) -> bool:
+    m = task.model
+    displaced = np.concatenate([np.eye(len(free)), -np.eye(len(free))]) * d
+    x = np.zeros((len(displaced), m.nq + m.nv))
+    x[:, :m.nq] = goal
+    x[:, free] += displaced
+    lo, hi = m.actuator_ctrlrange.T
+    sim = task.make_sim(len(x), nthread=1)
+    try:
+        state = sim.set_state(forward_states(m, x[:, :m.nq], x[:, m.nq:], step=0))
+
+        def error(s):
+            return np.concatenate([_wrap(task, s.qpos - goal), s.qvel], 1)[:, free]
+
+        for _ in range(task.horizon):
+            state = sim.step(np.clip(-error(state) @ K.T, lo, hi))
+        return bool(not sim.diverged.any() and np.abs(error(state)).max() < tol)
     finally:
         sim.close()
 
@@ -181,6 +238,14 @@ def main(argv=None) -> int:
         init = initial_policy_costs(task, args.episodes)
         print(f"| {name} | LQR at the goal | {ref.mean():.3g} (max {ref.max():.3g}) | "
               f"{init.mean():.3g} | {ref.mean() / init.mean():.4f} |")
+    print("\nSwing-ups: the basin of an LQR controller at the upright, the largest "
+          "displacement\nit brings back from along every +- unit direction of (qpos, qvel) "
+          f"(tried: {', '.join(map(str, BASIN_RADII))}),\nthe best over the control-cost "
+          f"scales R x {', '.join(f'{r:g}' for r in R_SCALES)}\n\n"
+          "| task | LQR basin at the upright | with R x |\n|---|---|---|")
+    for name, goal in UPRIGHT.items():
+        radius, r_scale = lqr_basin(registry.make(name), goal)
+        print(f"| {name} | {radius:g} | {r_scale:g} |")
     return 0
 
 

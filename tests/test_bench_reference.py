@@ -40,6 +40,17 @@ def test_linearization_of_the_upright_cartpole():
     assert B[2, 0] > 0  # a push accelerates the cart forward
 
 
+def test_lqr_basin_at_the_upright_is_tiny_for_the_acrobot_only():
+    """The swing-ups' LQR basins: the acrobot's passive shoulder leaves ~0.01 rad."""
+    acrobot, r_scale = reference.lqr_basin(registry.make("acrobot-swingup"), np.zeros(2))
+    cartpole, _ = reference.lqr_basin(registry.make("cartpole-swingup"), np.zeros(2))
+    assert 0 < acrobot <= 0.02 and r_scale in reference.R_SCALES
+    assert cartpole >= 0.2
+    # radii beyond the basin are not reached: the search stops at the first failure
+    assert reference.lqr_basin(registry.make("acrobot-swingup"), np.zeros(2),
+                               radii=(0.5,)) == (0.0, reference.R_SCALES[0])
+
+
 def test_bad_episodes_is_one_line_and_status_2():
     r = subprocess.run([sys.executable, str(BENCH / "reference.py"), "--episodes", "0"],
                        capture_output=True, text=True)

@@ -3,7 +3,8 @@
 `bench/learning.py` reports each trained policy's deterministic episode cost as a
 fraction of the initial policy's. That fraction says how much training helped, not
 whether the task is solved. For the built-in tasks whose goal is an equilibrium
-(cart-pole balance, point-mass reach) a discrete-time LQR controller gives the
+(cart-pole balance, point-mass reach, and the reacher, whose goal is the arm's
+inverse kinematics for the target) a discrete-time LQR controller gives the
 yardstick: the task's control-step map x' = F(x, u) is linearized at the goal by
 central finite differences of MuJoCo's own stepping, the task's cost by its
 finite-difference Hessian there, and u = clip(-K (x - x*)) is rolled out on the
@@ -37,19 +38,41 @@ from mjrl.task import State, Task, forward_states  # noqa: E402
 EVAL_SEED = 12345  # mjrl.train.evaluate's default: the benchmark's evaluation states
 
 
-def _goal_cartpole(qpos: np.ndarray) -> np.ndarray:
+def _goal_cartpole(task: Task, qpos: np.ndarray) -> np.ndarray:
     """Upright pole over the rail's centre, at rest (theta = 0 mod 2 pi)."""
     return np.zeros_like(qpos)
 
 
-def _goal_pointmass(qpos: np.ndarray) -> np.ndarray:
+def _goal_pointmass(task: Task, qpos: np.ndarray) -> np.ndarray:
     """The puck on its target (qpos = (p, g)); the target does not move."""
     goal = qpos.copy()
     goal[..., :2] = qpos[..., 2:]
     return goal
 
 
-GOALS = {"cartpole-balance": _goal_cartpole, "point-mass-reach": _goal_pointmass}
+def _goal_reacher(task: Task, qpos: np.ndarray) -> np.ndarray:
+    """The arm's angles that put the fingertip on the target (qpos = (q1, q2, g)),
+    by the planar two-link inverse kinematics, on the elbow branch nearer the start."""
+    l1, l2 = task.l1, task.l2
+    g = qpos[..., 2:]
+    r2 = np.sum(g**2, axis=-1)
+    c2 = np.clip((r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
+    best = None
+    for q2 in (np.arccos(c2), -np.arccos(c2)):
+        q1 = np.arctan2(g[..., 1], g[..., 0]) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        goal = qpos.copy()
+        goal[..., 0], goal[..., 1] = q1, q2
+        far = np.abs(np.angle(np.exp(1j * (goal[..., :2] - qpos[..., :2])))).sum(-1)
+        best = (goal, far) if best is None else (np.where((far < best[1])[..., None], goal,
+                                                          best[0]), np.minimum(far, best[1]))
+    return best[0]
+
+
+GOALS = {"cartpole-balance": _goal_cartpole, "point-mass-reach": _goal_pointmass,
+         "reacher": _goal_reacher}
+# Tasks whose linearization at the goal differs between episodes (the arm's inertia
+# and the cost's curvature depend on the goal angles): one gain per episode.
+GAIN_PER_EPISODE = {"reacher"}
 
 
 def _wrap(task: Task, dq: np.ndarray) -> np.ndarray:
@@ -131,21 +154,27 @@ def lqr_gain(task: Task, qpos0: np.ndarray, r_scale: float = 1.0
 def lqr_episode_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.ndarray:
     """Episode costs of the LQR controller on the evaluation states of ``seed``.
 
-    The gain is computed at one goal (the first episode's) and applied to every
-    episode's error x - x*: the goals differ only in coordinates the dynamics do
-    not depend on (the point mass's target; the cart-pole's goal is always upright
-    at the centre).
+    Each episode's goal comes from its initial state. The gain is computed at the
+    first episode's goal and applied to every episode's error x - x* where the goals
+    differ only in coordinates the dynamics do not depend on (the point mass's
+    target; the cart-pole's goal is always upright at the centre), and per episode
+    for the tasks in `GAIN_PER_EPISODE` (the reacher's goal angles).
     """
-    goal = GOALS[task.name]
+    goal_of = GOALS[task.name]
     sim = task.make_sim(episodes, nthread=1)
     try:
         state = sim.reset(np.random.default_rng(seed))
-        K, free = lqr_gain(task, goal(np.asarray(state.qpos[0])))
+        goal = goal_of(task, np.asarray(state.qpos))
+        per_episode = task.name in GAIN_PER_EPISODE
+        gains = [lqr_gain(task, g) for g in (goal if per_episode else goal[:1])]
+        free = gains[0][1]
+        K = np.stack([k for k, _ in gains])  # [episodes or 1, nu, free]
         lo, hi = task.model.actuator_ctrlrange.T
         total = np.zeros(episodes)
         for _ in range(task.horizon):
-            err = np.concatenate([_wrap(task, state.qpos - goal(state.qpos)), state.qvel], 1)
-            u = np.clip(-err[:, free] @ K.T, lo, hi)
+            err = np.concatenate([_wrap(task, state.qpos - goal), state.qvel], 1)
+            u = np.clip(-np.einsum("euf,ef->eu", np.broadcast_to(K, (episodes, *K.shape[1:])),
+                                   err[:, free]), lo, hi)
             nxt = sim.step(u)
             total += task.transition_cost(state, u, nxt)
             state = nxt

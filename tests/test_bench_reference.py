@@ -32,6 +32,17 @@ def test_lqr_reaches_the_point_mass_target():
     assert costs.mean() < 0.2 * reference.initial_policy_costs(task, 4).mean()
 
 
+def test_lqr_brings_the_reacher_to_its_targets():
+    """The reacher's goal is the inverse kinematics of its target, one gain per episode."""
+    task = registry.make("reacher")
+    start = np.asarray(task.initial_batch(np.random.default_rng(3), 6).qpos)
+    goal = reference._goal_reacher(task, start)
+    np.testing.assert_allclose(task.fingertip(goal), start[:, 2:], atol=1e-12)
+    np.testing.assert_array_equal(goal[:, 2:], start[:, 2:])  # the target stays put
+    costs = reference.lqr_episode_costs(task, 4)
+    assert costs.mean() < 0.3 * reference.initial_policy_costs(task, 4).mean()
+
+
 def test_linearization_of_the_upright_cartpole():
     """Cart-pole at upright: gravity tips the pole over (an unstable eigenvalue > 1)."""
     task = registry.make("cartpole-balance")

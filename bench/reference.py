@@ -57,15 +57,16 @@ def _goal_reacher(task: Task, qpos: np.ndarray) -> np.ndarray:
     g = qpos[..., 2:]
     r2 = np.sum(g**2, axis=-1)
     c2 = np.clip((r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
-    best = None
+    goals = []
     for q2 in (np.arccos(c2), -np.arccos(c2)):
-        q1 = np.arctan2(g[..., 1], g[..., 0]) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
         goal = qpos.copy()
-        goal[..., 0], goal[..., 1] = q1, q2
-        far = np.abs(np.angle(np.exp(1j * (goal[..., :2] - qpos[..., :2])))).sum(-1)
-        best = (goal, far) if best is None else (np.where((far < best[1])[..., None], goal,
-                                                          best[0]), np.minimum(far, best[1]))
-    return best[0]
+        goal[..., 0] = np.arctan2(g[..., 1], g[..., 0]) - np.arctan2(l2 * np.sin(q2),
+                                                                    l1 + l2 * np.cos(q2))
+        goal[..., 1] = q2
+        goals.append(goal)
+    far = [np.abs(np.angle(np.exp(1j * (goal[..., :2] - qpos[..., :2])))).sum(-1)
+           for goal in goals]
+    return np.where((far[0] <= far[1])[..., None], goals[0], goals[1])
 
 
 GOALS = {"cartpole-balance": _goal_cartpole, "point-mass-reach": _goal_pointmass,

@@ -71,9 +71,6 @@ def _goal_reacher(task: Task, qpos: np.ndarray) -> np.ndarray:
 
 GOALS = {"cartpole-balance": _goal_cartpole, "point-mass-reach": _goal_pointmass,
          "reacher": _goal_reacher}
-# Tasks whose linearization at the goal differs between episodes (the arm's inertia
-# and the cost's curvature depend on the goal angles): one gain per episode.
-GAIN_PER_EPISODE = {"reacher"}
 
 
 def _wrap(task: Task, dq: np.ndarray) -> np.ndarray:
@@ -127,6 +124,11 @@ def cost_hessians(task: Task, qpos0: np.ndarray, h: float = 1e-3):
     return H[:nq + nv, :nq + nv], H[nq + nv:, nq + nv:]
 
 
+def _error(task: Task, state: State, goal: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """x - x* on the free coordinates, ``[N, len(free)]``, hinge angles wrapped."""
+    return np.concatenate([_wrap(task, state.qpos - goal), state.qvel], 1)[:, free]
+
+
 def _free(task: Task) -> np.ndarray:
     """State indices (into (qpos, qvel)) of every coordinate but the goal joints'."""
     m = task.model
@@ -155,27 +157,22 @@ def lqr_gain(task: Task, qpos0: np.ndarray, r_scale: float = 1.0
 def lqr_episode_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.ndarray:
     """Episode costs of the LQR controller on the evaluation states of ``seed``.
 
-    Each episode's goal comes from its initial state. The gain is computed at the
-    first episode's goal and applied to every episode's error x - x* where the goals
-    differ only in coordinates the dynamics do not depend on (the point mass's
-    target; the cart-pole's goal is always upright at the centre), and per episode
-    for the tasks in `GAIN_PER_EPISODE` (the reacher's goal angles).
+    Each episode's goal comes from its initial state, and its gain is computed at
+    that goal: the linearization can differ between goals (the reacher's arm
+    inertia and cost curvature depend on its goal angles).
     """
     goal_of = GOALS[task.name]
     sim = task.make_sim(episodes, nthread=1)
     try:
         state = sim.reset(np.random.default_rng(seed))
         goal = goal_of(task, np.asarray(state.qpos))
-        per_episode = task.name in GAIN_PER_EPISODE
-        gains = [lqr_gain(task, g) for g in (goal if per_episode else goal[:1])]
+        gains = [lqr_gain(task, g) for g in goal]
         free = gains[0][1]
-        K = np.stack([k for k, _ in gains])  # [episodes or 1, nu, free]
+        K = np.stack([k for k, _ in gains])  # [episodes, nu, free]
         lo, hi = task.model.actuator_ctrlrange.T
         total = np.zeros(episodes)
         for _ in range(task.horizon):
-            err = np.concatenate([_wrap(task, state.qpos - goal), state.qvel], 1)
-            u = np.clip(-np.einsum("euf,ef->eu", np.broadcast_to(K, (episodes, *K.shape[1:])),
-                                   err[:, free]), lo, hi)
+            u = np.clip(-(K @ _error(task, state, goal, free)[..., None])[..., 0], lo, hi)
             nxt = sim.step(u)
             total += task.transition_cost(state, u, nxt)
             state = nxt
@@ -225,13 +222,10 @@ def _lqr_recovers(task: Task, goal, K, free, d: float, tol: float) -> bool:
     sim = task.make_sim(len(x), nthread=1)
     try:
         state = sim.set_state(forward_states(m, x[:, :m.nq], x[:, m.nq:], step=0))
-
-        def error(s):
-            return np.concatenate([_wrap(task, s.qpos - goal), s.qvel], 1)[:, free]
-
         for _ in range(task.horizon):
-            state = sim.step(np.clip(-error(state) @ K.T, lo, hi))
-        return bool(not sim.diverged.any() and np.abs(error(state)).max() < tol)
+            state = sim.step(np.clip(-_error(task, state, goal, free) @ K.T, lo, hi))
+        return bool(not sim.diverged.any()
+                    and np.abs(_error(task, state, goal, free)).max() < tol)
     finally:
         sim.close()
 

@@ -2,6 +2,7 @@ import os
 import subprocess
 import sys
 
+import mujoco
 import pytest
 import torch
 
@@ -22,3 +23,13 @@ def run_mjrl(tmp_path):
         return proc
 
     return run
+
+
+@pytest.fixture
+def mujoco_own_log():
+    """MuJoCo's own warning handling (print, and its log file) for the test: dm_control,
+    once imported by its tasks, installs a handler sending warnings to absl logging."""
+    handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(None)
+    yield
+    mujoco.set_mju_user_warning(handler)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 import torch
@@ -122,17 +121,13 @@ def test_gym_mirror_spec_and_reset_equal_gymnasium(name, env_id):
     mine.close()
 
 
-def test_mirror_models_load_without_mujoco_warnings(tmp_path, monkeypatch, capfd):
+def test_mirror_models_load_without_mujoco_warnings(tmp_path, monkeypatch, capfd,
+                                                   mujoco_own_log):
     """No deprecation warning at each load, and so no MUJOCO_LOG.TXT in the user's
     working directory (MuJoCo writes every warning there)."""
     monkeypatch.chdir(tmp_path)
-    handler = mujoco.get_mju_user_warning()  # dm_control's, once imported: absl logging
-    mujoco.set_mju_user_warning(None)
-    try:
-        for name, _ in GYM_MIRRORS:
-            assert registry.make(name).model.nbody > 1
-    finally:
-        mujoco.set_mju_user_warning(handler)
+    for name, _ in GYM_MIRRORS:
+        assert registry.make(name).model.nbody > 1
     out, err = capfd.readouterr()
     assert "WARNING" not in out + err
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -363,18 +363,12 @@ def test_disk_full_while_writing_metrics(tmp_path):
 
 # --- faults during training ---------------------------------------------------------
 
-def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys, monkeypatch):
+def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys, monkeypatch,
+                                                           mujoco_own_log):
     monkeypatch.chdir(tmp_path)
     before = mujoco.MjLogConfig.get().logfile
-    # dm_control, once imported (by its tasks), sends MuJoCo's warnings to absl logging
-    # instead of MuJoCo's log; without that handler they go to MuJoCo's log file
-    handler = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(None)
-    try:
-        cfg = tiny(task=DivergingPendulum.name, iterations=3, batch_episodes=8)
-        result = train(cfg, tmp_path / "run", progress=True)
-    finally:
-        mujoco.set_mju_user_warning(handler)
+    cfg = tiny(task=DivergingPendulum.name, iterations=3, batch_episodes=8)
+    result = train(cfg, tmp_path / "run", progress=True)
     # MuJoCo's warnings about those episodes went to the run, not the working directory
     # (where only the plugin check of registry.make, before the run directory exists,
     # may have logged its one step of the task)

@@ -186,6 +186,8 @@ UPRIGHT = {"pendulum-swingup": np.array([np.pi]), "cartpole-swingup": np.zeros(2
            "acrobot-swingup": np.zeros(2)}
 BASIN_RADII = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 R_SCALES = (1.0, 1e2, 1e4)
+HOLD_SIGMAS = (0.01, 0.03, 0.1)
+HOLD_STARTS = 40
 
 
 def lqr_basin(task: Task, goal: np.ndarray, radii=BASIN_RADII, r_scales=R_SCALES,
@@ -213,8 +215,39 @@ def lqr_basin(task: Task, goal: np.ndarray, radii=BASIN_RADII, r_scales=R_SCALES
 
 
 def _lqr_recovers(task: Task, goal, K, free, d: float, tol: float) -> bool:
-    m = task.model
     displaced = np.concatenate([np.eye(len(free)), -np.eye(len(free))]) * d
+    return bool((_lqr_final_errors(task, goal, K, free, displaced) < tol).all())
+
+
+def lqr_hold_fraction(task: Task, goal: np.ndarray, sigma: float, starts: int = 40,
+                      seed: int = 1, r_scales=R_SCALES, tol: float = 0.05) -> tuple[float, float]:
+    """(fraction, r_scale): the share of random starts near the goal that an LQR
+    controller at the goal brings back, the best over the control-cost scales.
+
+    Start s is the goal displaced by N(0, sigma^2) in each free qpos coordinate and
+    N(0, (2 sigma)^2) in each free qvel; it counts when u = clip(-K (x - x*)) ends the
+    task's horizon within ``tol`` of the goal in every coordinate. Unlike `lqr_basin`
+    (the worst unit direction) this is what a swing-up arriving with small errors in
+    every coordinate at once meets.
+    """
+    rng = np.random.default_rng(seed)
+    free = _free(task)
+    half = len(free) // 2  # free qpos coordinates, then their velocities
+    scale = np.r_[np.full(half, sigma), np.full(len(free) - half, 2 * sigma)]
+    displaced = rng.standard_normal((starts, len(free))) * scale
+    best = (0.0, float(r_scales[0]))
+    for r_scale in r_scales:
+        K, free = lqr_gain(task, goal, r_scale)
+        held = float((_lqr_final_errors(task, goal, K, free, displaced) < tol).mean())
+        if held > best[0]:
+            best = (held, float(r_scale))
+    return best
+
+
+def _lqr_final_errors(task: Task, goal, K, free, displaced: np.ndarray) -> np.ndarray:
+    """Each start's largest |x - x*| after the horizon under u = clip(-K (x - x*)),
+    from the goal displaced by the rows of ``displaced`` (inf where it diverged)."""
+    m = task.model
     x = np.zeros((len(displaced), m.nq + m.nv))
     x[:, :m.nq] = goal
     x[:, free] += displaced
@@ -224,8 +257,8 @@ def _lqr_recovers(task: Task, goal, K, free, d: float, tol: float) -> bool:
         state = sim.set_state(forward_states(m, x[:, :m.nq], x[:, m.nq:], step=0))
         for _ in range(task.horizon):
             state = sim.step(np.clip(-_error(task, state, goal, free) @ K.T, lo, hi))
-        return bool(not sim.diverged.any()
-                    and np.abs(_error(task, state, goal, free)).max() < tol)
+        err = np.abs(_error(task, state, goal, free)).max(axis=1)
+        return np.where(sim.diverged, np.inf, err)
     finally:
         sim.close()
 
@@ -266,10 +299,17 @@ def main(argv=None) -> int:
           "displacement\nit brings back from along every +- unit direction of (qpos, qvel) "
           f"(tried: {', '.join(map(str, BASIN_RADII))}),\nthe best over the control-cost "
           f"scales R x {', '.join(f'{r:g}' for r in R_SCALES)}\n\n"
-          "| task | LQR basin at the upright | with R x |\n|---|---|---|")
+          f"and the share of {HOLD_STARTS} random starts it brings back (`lqr_hold_fraction`: "
+          "N(0, s^2) in every\nangle or position, N(0, (2 s)^2) in every velocity)\n\n"
+          "| task | LQR basin at the upright | with R x | "
+          + " | ".join(f"starts held, s = {s:g}" for s in HOLD_SIGMAS)
+          + " |\n|---|---|---|" + "---|" * len(HOLD_SIGMAS))
     for name, goal in UPRIGHT.items():
-        radius, r_scale = lqr_basin(registry.make(name), goal)
-        print(f"| {name} | {radius:g} | {r_scale:g} |")
+        task = registry.make(name)
+        radius, r_scale = lqr_basin(task, goal)
+        held = [lqr_hold_fraction(task, goal, s, HOLD_STARTS)[0] for s in HOLD_SIGMAS]
+        print(f"| {name} | {radius:g} | {r_scale:g} | "
+              + " | ".join(f"{h:.0%}" for h in held) + " |")
     return 0
 
 

@@ -62,6 +62,29 @@ def test_lqr_basin_at_the_upright_is_tiny_for_the_acrobot_only():
                                radii=(0.5,)) == (0.0, reference.R_SCALES[0])
 
 
+def test_lqr_holds_the_acrobot_only_close_to_upright_whatever_its_motor(tmp_path):
+    """Random starts near the upright: the cart-pole's LQR holds all of them at
+    0.1, the acrobot's most at 0.01 and a minority at 0.03, with the task's motor
+    (gear 2) and with one 8 times stronger: the torque is not what limits it."""
+    from tasks.acrobot import AcrobotSwingup
+
+    xml = (BENCH.parent / "tasks" / "acrobot.xml").read_text()
+    assert xml.count('gear="2"') == 1
+    strong = tmp_path / "acrobot_gear16.xml"
+    strong.write_text(xml.replace('gear="2"', 'gear="16"'))
+
+    class StrongAcrobot(AcrobotSwingup):
+        name = "acrobot-gear16"
+        xml = str(strong)
+
+    for task in (registry.make("acrobot-swingup"), StrongAcrobot()):
+        near, _ = reference.lqr_hold_fraction(task, np.zeros(2), 0.01)
+        farther, _ = reference.lqr_hold_fraction(task, np.zeros(2), 0.03)
+        assert near >= 0.8 and farther < 0.5, (task.name, near, farther)
+    cartpole, _ = reference.lqr_hold_fraction(registry.make("cartpole-swingup"), np.zeros(2), 0.1)
+    assert cartpole == 1.0
+
+
 def test_bad_episodes_is_one_line_and_status_2():
     r = subprocess.run([sys.executable, str(BENCH / "reference.py"), "--episodes", "0"],
                        capture_output=True, text=True)

@@ -298,7 +298,7 @@ def main(argv=None) -> int:
     print("\nSwing-ups: the basin of an LQR controller at the upright, the largest "
           "displacement\nit brings back from along every +- unit direction of (qpos, qvel) "
           f"(tried: {', '.join(map(str, BASIN_RADII))}),\nthe best over the control-cost "
-          f"scales R x {', '.join(f'{r:g}' for r in R_SCALES)}\n\n"
+          f"scales R x {', '.join(f'{r:g}' for r in R_SCALES)},\n"
           f"and the share of {HOLD_STARTS} random starts it brings back (`lqr_hold_fraction`: "
           "N(0, s^2) in every\nangle or position, N(0, (2 s)^2) in every velocity)\n\n"
           "| task | LQR basin at the upright | with R x | "

@@ -198,25 +198,20 @@ def lqr_basin(task: Task, goal: np.ndarray, radii=BASIN_RADII, r_scales=R_SCALES
     A radius d counts when, started at the goal displaced by d along each of the
     +- unit directions of the free (qpos, qvel) coordinates (rad or m, and per s),
     u = clip(-K (x - x*)) ends the task's horizon within ``tol`` of the goal in every
-    coordinate; radii are tried in increasing order. 0 means not even the smallest.
+    coordinate; the basin is the largest radius up to which every smaller one counts
+    as well (radii in increasing order). 0 means not even the smallest.
     A swing-up must bring the state inside this radius before the balance can hold.
     """
-    best = (0.0, float(r_scales[0]))
-    for r_scale in r_scales:
-        K, free = lqr_gain(task, goal, r_scale)
-        reached = 0.0
-        for d in radii:
-            if not _lqr_recovers(task, goal, K, free, d, tol):
-                break
-            reached = d
-        if reached > best[0]:
-            best = (reached, float(r_scale))
-    return best
+    n = len(_free(task))
+    unit = np.concatenate([np.eye(n), -np.eye(n)])
+    displaced = np.concatenate([unit * d for d in radii])
 
+    def reached(err: np.ndarray) -> float:
+        ok = (err.reshape(len(radii), -1) < tol).all(axis=1)
+        counted = len(ok) if ok.all() else int(np.argmin(ok))
+        return float(radii[counted - 1]) if counted else 0.0
 
-def _lqr_recovers(task: Task, goal, K, free, d: float, tol: float) -> bool:
-    displaced = np.concatenate([np.eye(len(free)), -np.eye(len(free))]) * d
-    return bool((_lqr_final_errors(task, goal, K, free, displaced) < tol).all())
+    return _best_over_r_scales(task, goal, displaced, r_scales, reached)
 
 
 def lqr_hold_fraction(task: Task, goal: np.ndarray, sigma: float, starts: int = 40,
@@ -230,17 +225,24 @@ def lqr_hold_fraction(task: Task, goal: np.ndarray, sigma: float, starts: int = 
     (the worst unit direction) this is what a swing-up arriving with small errors in
     every coordinate at once meets.
     """
-    rng = np.random.default_rng(seed)
-    free = _free(task)
-    half = len(free) // 2  # free qpos coordinates, then their velocities
-    scale = np.r_[np.full(half, sigma), np.full(len(free) - half, 2 * sigma)]
-    displaced = rng.standard_normal((starts, len(free))) * scale
+    n = len(_free(task))
+    half = n // 2  # free qpos coordinates, then their velocities
+    scale = np.r_[np.full(half, sigma), np.full(n - half, 2 * sigma)]
+    displaced = np.random.default_rng(seed).standard_normal((starts, n)) * scale
+    return _best_over_r_scales(task, goal, displaced, r_scales,
+                               lambda err: float((err < tol).mean()))
+
+
+def _best_over_r_scales(task: Task, goal, displaced: np.ndarray, r_scales, score
+                        ) -> tuple[float, float]:
+    """(score, r_scale): the highest ``score(final errors)`` of the LQR controllers
+    with the control-cost scales ``r_scales``, all run from the same starts."""
     best = (0.0, float(r_scales[0]))
     for r_scale in r_scales:
         K, free = lqr_gain(task, goal, r_scale)
-        held = float((_lqr_final_errors(task, goal, K, free, displaced) < tol).mean())
-        if held > best[0]:
-            best = (held, float(r_scale))
+        value = score(_lqr_final_errors(task, goal, K, free, displaced))
+        if value > best[0]:
+            best = (value, float(r_scale))
     return best
 
 

@@ -36,6 +36,14 @@ memoryless policies also accept any ``[..., obs_dim]`` batch.
 A rollout calls `act(obs_h)` for memoryless stationary policies (the fast path)
 and `step(obs_h, h, memory)` for the rest (``sequential = True``); the memory
 (recurrent state) starts from `initial_memory(n)` at every episode start.
+
+**Acting in fixed blocks of rows.** `act` and `step` compute their layers with
+`blocked_linear`, 32 rows per matrix product, so the action of an episode does not
+depend on which other episodes share the batch beyond its block: the sampler's
+lanes (blocks of episodes, one per thread, starting at multiples of 32) get bit
+for bit the actions the whole batch would. `distribution`, `log_prob` and `score`, which
+see whole batches of samples and carry gradients, use the layers' own matrix
+products; the two agree to float32 rounding.
 """
 
 from __future__ import annotations
@@ -78,6 +86,35 @@ def _activation_grad(name: str, pre: torch.Tensor, post: torch.Tensor) -> torch.
     return torch.where(pre > 0, torch.ones_like(pre), post + 1.0)  # elu, alpha = 1
 
 
+# Acting computes the layers in blocks of this many rows (`blocked_linear`); the
+# sampler's lanes start at multiples of it (mjrl.sim.MIN_LANE).
+ROW_BLOCK = 32
+
+
+def blocked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
+                   block: int = ROW_BLOCK) -> torch.Tensor:
+    """x W^T + b for ``x`` ``[..., in]``, one matrix product per block of ``block``
+    rows (rows 0-31, 32-63, ... of x flattened over its leading axes).
+
+    A BLAS matrix product chooses its kernel and blocking by the shape, and on some
+    CPUs rounds a set of rows differently inside a larger product than alone (an
+    AVX-512 Xeon with MKL: 60 of 660 lane-sized blocks of rows differed in the last
+    bits, for layers of 1-128 outputs; a Zen 1 EPYC: none at multiples of 4 rows).
+    With every product of the same fixed shape, any set of whole blocks, such as a
+    lane of episodes starting at a multiple of ``block``, gets bit for bit what it
+    gets inside the whole batch. The cost is one product per block instead of one
+    per layer (about 10 us each on this machine's CPU): none for a lane of 32
+    episodes, 2% of the sampler's time for 64 episodes in one lane.
+    """
+    if x.dim() != 2:
+        flat = blocked_linear(x.reshape(-1, x.shape[-1]), weight, bias, block)
+        return flat.reshape(*x.shape[:-1], weight.shape[0])
+    if len(x) <= block:
+        return nn.functional.linear(x, weight, bias)
+    return torch.cat([nn.functional.linear(x[i:i + block], weight, bias)
+                      for i in range(0, len(x), block)])
+
+
 def _outer(delta: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """Per-sample weight gradient delta x^T, ``[..., out, in]``."""
     return delta.unsqueeze(-1) * x.unsqueeze(-2)
@@ -112,6 +149,14 @@ class GaussianPolicy(nn.Module):
     # -- the distribution ----------------------------------------------------
     def _raw_log_std(self, z: torch.Tensor) -> torch.Tensor:
         return self.log_std_head(z) if self.state_dependent_std else self.log_std_param
+
+    def _act_log_std(self, z: torch.Tensor) -> torch.Tensor:
+        """The bounded log sigma for acting: the head in blocks of rows."""
+        if self.state_dependent_std:
+            raw = blocked_linear(z, self.log_std_head.weight, self.log_std_head.bias)
+        else:
+            raw = self.log_std_param
+        return raw.clamp(self.min_log_std, self.max_log_std)
 
     @property
     def log_std(self) -> torch.Tensor:
@@ -262,29 +307,29 @@ class GaussianMLP(GaussianPolicy):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
             deterministic: bool = False, noise: torch.Tensor | None = None) -> torch.Tensor:
-        """Sample a ~ pi(. | o): `GaussianPolicy.act` with the module calls unrolled.
+        """Sample a ~ pi(. | o): `GaussianPolicy.act`, in fixed blocks of rows.
 
         The sampler calls this once per control step, so it skips the module
-        machinery (hooks, the score cache) and calls the functions the layers'
-        ``forward`` would: the arithmetic, and so every bit of the result, is
-        that of ``distribution(obs)`` (tests/test_policies.py).
+        machinery (hooks, the score cache), and it computes every layer with
+        `blocked_linear`: a block of 32 episodes gets the same actions whatever
+        batch it is in. ``distribution(obs)`` gives the same to float32 rounding
+        (tests/test_policies.py).
         """
         mean, z = self.mean_features(obs)
         if deterministic:
             return mean
-        log_std = self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
-        return self._sample(mean, log_std, generator, False, noise)
+        return self._sample(mean, self._act_log_std(z), generator, False, noise)
 
-    def mean_features(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mu(o), last hidden layer z(o)), the layers' functions called directly.
-
-        No ``no_grad`` of its own: the sampler calls it inside one.
+    def mean_features(self, obs: torch.Tensor, steps: torch.Tensor | None = None
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mu(o), last hidden layer z(o)) in blocks of 32 rows (`blocked_linear`),
+        for acting; no ``no_grad`` of its own: the sampler calls it inside one.
         """
         f = ACTIVATION_FNS[self.activation]
-        x = self._inputs(obs)
+        x = self._inputs(obs, steps)
         for layer in self.trunk:
-            x = f(nn.functional.linear(x, layer.weight, layer.bias))
-        return nn.functional.linear(x, self.mean_layer.weight, self.mean_layer.bias), x
+            x = f(blocked_linear(x, layer.weight, layer.bias))
+        return blocked_linear(x, self.mean_layer.weight, self.mean_layer.bias), x
 
     def _trunk_score(self, cache, z, delta_z):
         """Backpropagation written out: delta_u = delta_z * f'(u); dW = delta_u x^T."""
@@ -413,8 +458,10 @@ class TimeVaryingGaussian(GaussianMLP):
 
     @torch.no_grad()
     def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
-        mean, log_std = self.distribution(obs, torch.full(obs.shape[:-1], h, dtype=torch.long))
-        return self._sample(mean, log_std, generator, deterministic, noise), memory
+        mean, z = self.mean_features(obs, torch.full(obs.shape[:-1], h, dtype=torch.long))
+        if deterministic:
+            return mean, memory
+        return self._sample(mean, self._act_log_std(z), generator, False, noise), memory
 
 
 class OpenLoopGaussian(GaussianPolicy):
@@ -494,11 +541,27 @@ class RecurrentGaussian(GaussianPolicy):
 
     @torch.no_grad()
     def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
-        z, memory = self.rnn(obs.unsqueeze(0), memory)
-        z = z.squeeze(0)
-        mean = self.mean_layer(z)
-        log_std = self._raw_log_std(z).clamp(self.min_log_std, self.max_log_std)
-        return self._sample(mean, log_std, generator, deterministic, noise), memory
+        """One step of the cell, the equations of `_cell_forward` in blocks of 32
+        rows (`blocked_linear`); the memory is the module's ``[1, N, size]`` state
+        (a pair (h, c) for the LSTM)."""
+        gi = blocked_linear(obs, self.rnn.weight_ih_l0, self.rnn.bias_ih_l0)
+        h_prev = memory[0][0] if self.cell == "lstm" else memory[0]
+        gh = blocked_linear(h_prev, self.rnn.weight_hh_l0, self.rnn.bias_hh_l0)
+        if self.cell == "gru":
+            ir, iz, inn = gi.chunk(3, -1)
+            hr, hz, hn = gh.chunk(3, -1)
+            r, u = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
+            z = (1 - u) * torch.tanh(inn + r * hn) + u * h_prev
+            memory = z.unsqueeze(0)
+        else:
+            i, f, g, o = (gi + gh).chunk(4, -1)
+            c = torch.sigmoid(f) * memory[1][0] + torch.sigmoid(i) * torch.tanh(g)
+            z = torch.sigmoid(o) * torch.tanh(c)
+            memory = (z.unsqueeze(0), c.unsqueeze(0))
+        mean = blocked_linear(z, self.mean_layer.weight, self.mean_layer.bias)
+        if deterministic:
+            return mean, memory
+        return self._sample(mean, self._act_log_std(z), generator, False, noise), memory
 
     def act(self, obs, generator=None, deterministic=False, noise=None):
         raise TypeError("a recurrent policy acts through step(obs, h, memory), which carries "

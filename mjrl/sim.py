@@ -72,15 +72,16 @@ DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
-# Lanes start at multiples of this many episodes: torch's CPU matrix products
-# round a block of rows the same way as inside the whole batch only when it
-# starts at a multiple of 4 rows (and has at least 4), so the policy's actions
-# then match the unsplit batch bit for bit (tests/test_sim.py checks it).
-MIN_LANE = 4
-# Default lanes hold at least this many episodes: with fewer, each lane's fixed
-# Python cost per control step outweighs its physics, and one lane on the thread
-# pool was faster (N = 8: 0.83x, N = 16: 0.94x, N = 32: 1.01x, N = 64: 1.09x).
-DEFAULT_LANE_EPISODES = 16
+# Lanes start at multiples of this many episodes: the policies act in matrix
+# products of this many rows (mjrl.policies.ROW_BLOCK, `blocked_linear`), so a
+# lane's actions match the unsplit batch's bit for bit (tests/test_sim.py); a BLAS
+# product of another shape can round the same rows differently.
+MIN_LANE = 32
+# Default lanes hold at least this many episodes, a whole block of the policy's
+# rows: with fewer, each lane's fixed Python cost per control step outweighs its
+# physics (lanes against one lane on the thread pool, lanes of N / 2 episodes:
+# N = 8: 0.83x, N = 16: 0.94x, N = 32: 1.01x, N = 64: 1.09x).
+DEFAULT_LANE_EPISODES = MIN_LANE
 MAX_VALUE = 1e10  # mjMAXVAL: MuJoCo treats larger qpos/qvel as diverged
 
 

@@ -41,9 +41,10 @@ def test_sampled_noise_is_ar1_with_the_policy_sigma():
     for k in (1, 2, 3):
         corr = (resid[k:] * resid[:-k]).mean(dim=1) / sigma ** 2
         assert corr.flatten().tolist() == pytest.approx([PHI ** k] * (H - k) * ACT, abs=0.02)
-    # the deterministic policy is the mean, as for GaussianMLP
+    # the deterministic policy is the mean, as for GaussianMLP (acting in blocks of rows)
     a, memory = p.step(obs[0], 0, None, deterministic=True)
-    assert torch.equal(a, p.distribution(obs[0])[0]) and memory is None
+    assert torch.equal(a, p.mean_features(obs[0])[0]) and memory is None
+    torch.testing.assert_close(a, p.distribution(obs[0])[0].detach(), atol=1e-6, rtol=1e-5)
 
 
 def test_log_prob_is_the_joint_gaussian_density_and_its_gradient():

@@ -199,16 +199,48 @@ def test_recurrent_gradient_flows_through_the_whole_sequence(cell):
 @pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
 @pytest.mark.parametrize("state_dependent_std", [False, True])
 @pytest.mark.parametrize("hidden", [(64, 64), ()])
-def test_fast_act_is_bit_identical_to_the_distribution(activation, state_dependent_std, hidden):
+def test_act_agrees_with_the_distribution(activation, state_dependent_std, hidden):
+    """act (in blocks of 32 rows) gives distribution's action (one matrix product
+    per layer) to float32 rounding, and draws its noise as distribution would."""
     torch.manual_seed(1)
     policy = GaussianMLP(17, 6, hidden=hidden, activation=activation,
                          state_dependent_std=state_dependent_std)
     obs, eps = 3 * torch.randn(64, 17), torch.randn(64, 6)
     with torch.no_grad():
         mean, log_std = policy.distribution(obs)
-        expected = mean + torch.exp(log_std) * eps
-        assert torch.equal(policy.act(obs, noise=eps), expected)
-        assert torch.equal(policy.act(obs, deterministic=True), mean)
+        close = {"atol": 1e-6, "rtol": 1e-5}
+        torch.testing.assert_close(policy.act(obs, deterministic=True), mean, **close)
+        torch.testing.assert_close(policy.act(obs, noise=eps), mean + torch.exp(log_std) * eps,
+                                   **close)
+        mu, z = policy.mean_features(obs)
+        sigma = torch.exp(policy._act_log_std(z))
+        assert torch.equal(policy.act(obs, noise=eps), mu + sigma * eps)
         g1, g2 = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
-        drawn = mean + torch.exp(log_std) * torch.randn(mean.shape, generator=g2)
+        drawn = mu + sigma * torch.randn(mean.shape, generator=g2)
         assert torch.equal(policy.act(obs, generator=g1), drawn)
+
+
+@pytest.mark.parametrize("kind,kw", CASES)
+def test_acting_on_a_block_of_episodes_gives_their_actions_in_the_whole_batch(kind, kw):
+    """The sampler's lanes act on blocks of the batch starting at multiples of 32
+    episodes: each must get bit for bit what it gets inside the whole batch, over
+    several steps (with memory)."""
+    torch.manual_seed(2)
+    policy = make_policy(kind, 17, 6, 8, hidden=(64, 64), **kw)
+    randomize(policy, 0.1)
+    obs, eps = 3 * torch.randn(8, 70, 17), torch.randn(8, 70, 6)
+
+    def run(rows):
+        memory = policy.initial_memory(70)
+        if memory is not None:
+            memory = (tuple(m[:, rows] for m in memory) if isinstance(memory, tuple)
+                      else memory[:, rows])
+        out = []
+        for h in range(8):
+            a, memory = policy.step(obs[h, rows], h, memory, noise=eps[h, rows])
+            out.append(a)
+        return torch.stack(out)
+
+    whole = run(slice(0, 70))
+    for lo, hi in ((0, 32), (32, 64), (0, 64), (32, 70), (64, 70)):  # lanes' blocks
+        assert torch.equal(run(slice(lo, hi)), whole[:, lo:hi]), (lo, hi)

@@ -224,13 +224,13 @@ def test_lanes_sample_the_same_episodes_bit_for_bit(engine, name, noise):
     import torch
 
     task = registry.make(name)
-    # lanes of 8 + 5 and 4 + 4 + 5 episodes (starting at multiples of 4 rows)
-    one, sim1 = _sample_lanes(task, 13, 1, engine, noise)
+    # lanes of 64 + 36 and 32 + 32 + 36 episodes (starting at multiples of 32 rows)
+    one, sim1 = _sample_lanes(task, 100, 1, engine, noise)
     assert sim1.lanes == 1
     for lanes in (2, 3):
-        many, sim = _sample_lanes(task, 13, lanes, engine, noise)
+        many, sim = _sample_lanes(task, 100, lanes, engine, noise)
         edges = [lo for lo, _, _ in sim.lane_sims()]
-        assert sim.lanes == lanes and edges == ([0, 8] if lanes == 2 else [0, 4, 8])
+        assert sim.lanes == lanes and edges == ([0, 64] if lanes == 2 else [0, 32, 64])
         for k in ("obs", "raw_obs", "act", "cost", "mask", "terminated", "diverged", "final_obs"):
             assert torch.equal(getattr(one, k), getattr(many, k)), k
         np.testing.assert_array_equal(one.qpos, many.qpos)
@@ -271,12 +271,21 @@ def test_sampling_stops_once_every_episode_has_ended():
         assert (traj.time[L:, n] == traj.time[L, n]).all() and traj.time[L, n] > 0
 
 
+def test_lanes_start_where_the_policies_blocks_of_rows_do():
+    from mjrl.policies import ROW_BLOCK
+    from mjrl.sim import MIN_LANE, lane_edges
+
+    assert MIN_LANE == ROW_BLOCK
+    assert lane_edges(64, 2) == [0, 32, 64] and lane_edges(100, 3) == [0, 32, 64, 100]
+    assert lane_edges(9, 2) == [0, 4, 9]  # fewer than 32 per lane: near-equal blocks
+
+
 def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
     import mjrl
 
     task = registry.make("cartpole-swingup")
     assert BatchSim(task, 64, nthread=2).lanes == 2
-    assert BatchSim(task, 31, nthread=2).lanes == 1  # lanes of at least 16 episodes
+    assert BatchSim(task, 63, nthread=2).lanes == 1  # lanes of at least 32 episodes
     assert BatchSim(task, 1, nthread=2).lanes == 1
     assert BatchSim(task, 64, nthread=1).lanes == 1
     assert BatchSim(task, 64, nthread=2, engine="batch").lanes == 1

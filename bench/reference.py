@@ -12,9 +12,13 @@ benchmark's evaluation states (seed 12345, as ``mjrl eval``) and costed by the t
 own `transition_cost`. The swing-up tasks have no such linear reference; for them the
 script reports the basin of the LQR controller at the upright instead (`lqr_basin`):
 how close to upright a swing-up must arrive before linear feedback can hold it.
+With ``--descent`` it also runs exact-gradient descent on a linear feedback's cost
+from zero gains (`linear_feedback_descent`): whether local search, which policy
+gradients approximate, finds gains that hold the upright at all.
 
     python bench/reference.py                 # or: mjrl bench reference
     python bench/reference.py --episodes 20
+    python bench/reference.py --descent       # + the descent table, about 12 minutes
 
 Prints, per task, the reference's mean episode cost next to the initial (untrained)
 policy's, so a trained policy's cost can be read against both.
@@ -188,6 +192,7 @@ BASIN_RADII = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 R_SCALES = (1.0, 1e2, 1e4)
 HOLD_SIGMAS = (0.01, 0.03, 0.1)
 HOLD_STARTS = 40
+DESCENT_ITERATIONS = 200
 
 
 def lqr_basin(task: Task, goal: np.ndarray, radii=BASIN_RADII, r_scales=R_SCALES,
@@ -265,6 +270,88 @@ def _lqr_final_errors(task: Task, goal, K, free, displaced: np.ndarray) -> np.nd
         sim.close()
 
 
+def linear_feedback_costs(task: Task, goal: np.ndarray, gains: np.ndarray,
+                          displaced: np.ndarray, horizon: int, sim=None) -> np.ndarray:
+    """The mean discounted cost, over the starts ``goal + displaced`` (rows, on the
+    free coordinates), of u = clip(-K (x - x*)) for each gain K in ``gains``
+    ``[m, nu, free]``: ``[m]``. All m x starts episodes run in one batch, on
+    ``sim`` when given (a `BatchSim` of the task with that many episodes, reused
+    across calls), else on a new one."""
+    m, n = len(gains), len(displaced)
+    model = task.model
+    x = np.zeros((m * n, model.nq + model.nv))
+    x[:, :model.nq] = goal
+    free = _free(task)
+    x[:, free] += np.tile(displaced, (m, 1))
+    K = np.repeat(gains, n, axis=0)
+    lo, hi = model.actuator_ctrlrange.T
+    total = np.zeros(m * n)
+    own = sim is None
+    sim = task.make_sim(m * n) if own else sim
+    try:
+        state = sim.set_state(forward_states(model, x[:, :model.nq], x[:, model.nq:], step=0))
+        for t in range(horizon):
+            err = _error(task, state, goal, free)
+            u = np.clip(-np.einsum("kuf,kf->ku", K, err), lo, hi)
+            nxt = sim.step(u)
+            total += task.discount**t * task.transition_cost(state, u, nxt)
+            state = nxt
+    finally:
+        if own:
+            sim.close()
+    return total.reshape(m, n).mean(axis=1)
+
+
+def linear_feedback_descent(task: Task, goal: np.ndarray, init: float = 0.0,
+                            sigma: float = 0.01, starts: int = 40, horizon: int = 150,
+                            iterations: int = DESCENT_ITERATIONS, lr: float = 0.05,
+                            h: float = 0.02, seed: int = 1, r_scales=R_SCALES) -> dict:
+    """Exact-gradient descent on a linear feedback: can local search find the gains
+    that hold the goal?
+
+    The objective is `linear_feedback_costs` from the `lqr_hold_fraction` starts
+    (N(0, sigma^2) positions, N(0, (2 sigma)^2) velocities), deterministic, so its
+    gradient is taken by central finite differences (step ``h``) and followed with
+    Adam (``lr``). The gains are searched in units of the best LQR gain's
+    magnitudes, K = k * |K_lqr| elementwise (a preconditioning that only helps),
+    from K = ``init`` * K_lqr. Policy-gradient methods follow an estimate of this
+    same gradient, so where this descent stalls above the LQR's cost, a local
+    minimum, not the estimate's noise, stops them.
+
+    Returns the costs at the start, at the end, and of the LQR gain, the final gain,
+    and the cost along the way (``"path"``, one value per iteration).
+    """
+    n = len(_free(task))
+    half = n // 2
+    scale = np.r_[np.full(half, sigma), np.full(n - half, 2 * sigma)]
+    displaced = np.random.default_rng(seed).standard_normal((starts, n)) * scale
+    lqr = np.stack([lqr_gain(task, goal, r)[0] for r in r_scales])
+    lqr_costs = linear_feedback_costs(task, goal, lqr, displaced, horizon)
+    best = lqr[int(np.argmin(lqr_costs))]
+    unit = np.where(best == 0, 1.0, np.abs(best))
+    k = init * best / unit
+    dim = k.size
+    steps = np.eye(dim).reshape(dim, *k.shape) * h
+    m1, m2, path = np.zeros_like(k), np.zeros_like(k), []
+    sim = task.make_sim((2 * dim + 1) * starts)
+    try:
+        for i in range(iterations + 1):
+            probes = np.concatenate([k + steps, k - steps, k[None]])
+            values = linear_feedback_costs(task, goal, probes * unit, displaced, horizon, sim)
+            path.append(float(values[-1]))
+            if i == iterations:
+                break
+            grad = ((values[:dim] - values[dim:2 * dim]) / (2 * h)).reshape(k.shape)
+            m1 = 0.9 * m1 + 0.1 * grad
+            m2 = 0.999 * m2 + 0.001 * grad**2
+            t = i + 1
+            k = k - lr * (m1 / (1 - 0.9**t)) / (np.sqrt(m2 / (1 - 0.999**t)) + 1e-8)
+    finally:
+        sim.close()
+    return {"start": path[0], "final": path[-1], "lqr": float(lqr_costs.min()),
+            "gain": k * unit, "path": path}
+
+
 def initial_policy_costs(task: Task, episodes: int, seed: int = EVAL_SEED) -> np.ndarray:
     """The untrained deterministic policy's episode costs (as the benchmark's first point)."""
     from mjrl.config import for_task
@@ -281,6 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "a solved task reaches, on the learning benchmark's evaluation states.")
     p.add_argument("--episodes", type=int, default=10,
                    help="evaluation episodes (default: 10, as bench/learning.py)")
+    p.add_argument("--descent", action="store_true",
+                   help="also run `linear_feedback_descent` on the swing-ups, from zero "
+                        "gains and from half the LQR gain (about 12 minutes)")
     return p
 
 
@@ -312,6 +402,19 @@ def main(argv=None) -> int:
         held = [lqr_hold_fraction(task, goal, s, HOLD_STARTS)[0] for s in HOLD_SIGMAS]
         print(f"| {name} | {radius:g} | {r_scale:g} | "
               + " | ".join(f"{h:.0%}" for h in held) + " |")
+    if args.descent:
+        print(f"\nSwing-ups: exact-gradient descent (`linear_feedback_descent`: finite "
+              f"differences, Adam) on a\nlinear feedback's discounted cost over "
+              f"{DESCENT_ITERATIONS} iterations, from 40 starts near the upright (s = 0.01)"
+              ", 150 steps\n\n| task | from | cost at the start | after descent | "
+              "the LQR gain's | final gain |\n|---|---|---|---|---|---|")
+        for name, goal in UPRIGHT.items():
+            for init, label in ((0.0, "K = 0"), (0.5, "K = K_lqr / 2")):
+                r = linear_feedback_descent(registry.make(name), goal, init=init,
+                                            iterations=DESCENT_ITERATIONS)
+                print(f"| {name} | {label} | {r['start']:.3g} | {r['final']:.3g} | "
+                      f"{r['lqr']:.3g} | {np.array2string(r['gain'][0], precision=1)} |",
+                      flush=True)
     return 0
 
 

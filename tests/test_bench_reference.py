@@ -85,6 +85,26 @@ def test_lqr_holds_the_acrobot_only_close_to_upright_whatever_its_motor(tmp_path
     assert cartpole == 1.0
 
 
+def test_gradient_descent_on_a_linear_feedback_stalls_for_the_acrobot_only():
+    """Local search from zero gains, with the exact (finite-difference) gradient,
+    finds gains that hold the pendulum upright, as good as the LQR's, but stalls
+    on the acrobot at more than twice the LQR's cost, with the shoulder gain's sign
+    opposite to the LQR's: a local minimum (docs/results/tuning.md)."""
+    pendulum = reference.linear_feedback_descent(
+        registry.make("pendulum-swingup"), reference.UPRIGHT["pendulum-swingup"],
+        iterations=40, starts=8, horizon=100)
+    assert pendulum["final"] < 0.01 * pendulum["start"]
+    assert pendulum["final"] < 2 * pendulum["lqr"] + 1e-4
+    assert len(pendulum["path"]) == 41 and pendulum["gain"].shape == (1, 2)
+
+    task = registry.make("acrobot-swingup")
+    acrobot = reference.linear_feedback_descent(task, np.zeros(2), iterations=60, starts=8)
+    assert acrobot["final"] < acrobot["start"]  # it descends ...
+    assert acrobot["final"] > 2 * acrobot["lqr"]  # ... into a minimum far above the LQR's
+    lqr, _ = reference.lqr_gain(task, np.zeros(2), 1e4)
+    assert np.sign(acrobot["gain"][0, 0]) == -np.sign(lqr[0, 0])
+
+
 def test_bad_episodes_is_one_line_and_status_2():
     r = subprocess.run([sys.executable, str(BENCH / "reference.py"), "--episodes", "0"],
                        capture_output=True, text=True)

@@ -38,12 +38,12 @@ and `step(obs_h, h, memory)` for the rest (``sequential = True``); the memory
 (recurrent state) starts from `initial_memory(n)` at every episode start.
 
 **Acting in fixed blocks of rows.** `act` and `step` compute their layers with
-`blocked_linear`, 32 rows per matrix product, so the action of an episode does not
-depend on which other episodes share the batch beyond its block: the sampler's
-lanes (blocks of episodes, one per thread, starting at multiples of 32) get bit
-for bit the actions the whole batch would. `distribution`, `log_prob` and `score`, which
-see whole batches of samples and carry gradients, use the layers' own matrix
-products; the two agree to float32 rounding.
+`blocked_linear`, 32 rows per matrix product, so the action of an episode does
+not depend on which other episodes share the batch beyond its block: the
+sampler's lanes (blocks of episodes, one per thread, starting at multiples of 32)
+get bit for bit the actions the whole batch would. `distribution`, `log_prob` and
+`score`, which see whole batches of samples and carry gradients, use the layers'
+own matrix products; the two agree to float32 rounding.
 """
 
 from __future__ import annotations
@@ -103,8 +103,9 @@ def blocked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | N
     With every product of the same fixed shape, any set of whole blocks, such as a
     lane of episodes starting at a multiple of ``block``, gets bit for bit what it
     gets inside the whole batch. The cost is one product per block instead of one
-    per layer (about 10 us each on this machine's CPU): none for a lane of 32
-    episodes, 2% of the sampler's time for 64 episodes in one lane.
+    per layer: nothing for lanes of 32 episodes; in one lane (one thread) on
+    half-cheetah, about 2% of the sampler's throughput at 64 episodes and 3-4% at
+    256 (measured interleaved against one product per layer).
     """
     if x.dim() != 2:
         flat = blocked_linear(x.reshape(-1, x.shape[-1]), weight, bias, block)

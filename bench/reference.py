@@ -313,8 +313,8 @@ def linear_feedback_descent(task: Task, goal: np.ndarray, init: float = 0.0,
     (N(0, sigma^2) positions, N(0, (2 sigma)^2) velocities), deterministic, so its
     gradient is taken by central finite differences (step ``h``) and followed with
     Adam (``lr``). The gains are searched in units of the best LQR gain's
-    magnitudes, K = k * |K_lqr| elementwise (a preconditioning that only helps),
-    from K = ``init`` * K_lqr. Policy-gradient methods follow an estimate of this
+    magnitudes, K = k * |K_lqr| elementwise (a preconditioning that knows the
+    answer's scales), from K = ``init`` * K_lqr. Policy-gradient methods follow an estimate of this
     same gradient, so where this descent stalls above the LQR's cost, a local
     minimum, not the estimate's noise, stops them.
 

@@ -230,12 +230,27 @@ def lqr_hold_fraction(task: Task, goal: np.ndarray, sigma: float, starts: int = 
     (the worst unit direction) this is what a swing-up arriving with small errors in
     every coordinate at once meets.
     """
+    return _best_over_r_scales(task, goal, _near_goal(task, sigma, starts, seed), r_scales,
+                               lambda err: float((err < tol).mean()))
+
+
+def _near_goal(task: Task, sigma: float, starts: int, seed: int) -> np.ndarray:
+    """``[starts, free]`` displacements from the goal: N(0, sigma^2) in each free qpos
+    coordinate, N(0, (2 sigma)^2) in each free qvel."""
     n = len(_free(task))
     half = n // 2  # free qpos coordinates, then their velocities
     scale = np.r_[np.full(half, sigma), np.full(n - half, 2 * sigma)]
-    displaced = np.random.default_rng(seed).standard_normal((starts, n)) * scale
-    return _best_over_r_scales(task, goal, displaced, r_scales,
-                               lambda err: float((err < tol).mean()))
+    return np.random.default_rng(seed).standard_normal((starts, n)) * scale
+
+
+def _displaced_states(task: Task, goal, displaced: np.ndarray) -> np.ndarray:
+    """``[len(displaced), nq + nv]`` states: the goal at rest, displaced on the free
+    coordinates by the rows of ``displaced``."""
+    m = task.model
+    x = np.zeros((len(displaced), m.nq + m.nv))
+    x[:, :m.nq] = goal
+    x[:, _free(task)] += displaced
+    return x
 
 
 def _best_over_r_scales(task: Task, goal, displaced: np.ndarray, r_scales, score
@@ -255,9 +270,7 @@ def _lqr_final_errors(task: Task, goal, K, free, displaced: np.ndarray) -> np.nd
     """Each start's largest |x - x*| after the horizon under u = clip(-K (x - x*)),
     from the goal displaced by the rows of ``displaced`` (inf where it diverged)."""
     m = task.model
-    x = np.zeros((len(displaced), m.nq + m.nv))
-    x[:, :m.nq] = goal
-    x[:, free] += displaced
+    x = _displaced_states(task, goal, displaced)
     lo, hi = m.actuator_ctrlrange.T
     sim = task.make_sim(len(x), nthread=1)
     try:
@@ -279,10 +292,8 @@ def linear_feedback_costs(task: Task, goal: np.ndarray, gains: np.ndarray,
     across calls), else on a new one."""
     m, n = len(gains), len(displaced)
     model = task.model
-    x = np.zeros((m * n, model.nq + model.nv))
-    x[:, :model.nq] = goal
+    x = _displaced_states(task, goal, np.tile(displaced, (m, 1)))
     free = _free(task)
-    x[:, free] += np.tile(displaced, (m, 1))
     K = np.repeat(gains, n, axis=0)
     lo, hi = model.actuator_ctrlrange.T
     total = np.zeros(m * n)
@@ -321,10 +332,7 @@ def linear_feedback_descent(task: Task, goal: np.ndarray, init: float = 0.0,
     Returns the costs at the start, at the end, and of the LQR gain, the final gain,
     and the cost along the way (``"path"``, one value per iteration).
     """
-    n = len(_free(task))
-    half = n // 2
-    scale = np.r_[np.full(half, sigma), np.full(n - half, 2 * sigma)]
-    displaced = np.random.default_rng(seed).standard_normal((starts, n)) * scale
+    displaced = _near_goal(task, sigma, starts, seed)
     lqr = np.stack([lqr_gain(task, goal, r)[0] for r in r_scales])
     lqr_costs = linear_feedback_costs(task, goal, lqr, displaced, horizon)
     best = lqr[int(np.argmin(lqr_costs))]

@@ -316,7 +316,10 @@ class GaussianMLP(GaussianPolicy):
         batch it is in. ``distribution(obs)`` gives the same to float32 rounding
         (tests/test_policies.py).
         """
-        mean, z = self.mean_features(obs)
+        return self._act(obs, None, generator, deterministic, noise)
+
+    def _act(self, obs, steps, generator, deterministic, noise) -> torch.Tensor:
+        mean, z = self.mean_features(obs, steps)
         if deterministic:
             return mean
         return self._sample(mean, self._act_log_std(z), generator, False, noise)
@@ -459,10 +462,8 @@ class TimeVaryingGaussian(GaussianMLP):
 
     @torch.no_grad()
     def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
-        mean, z = self.mean_features(obs, torch.full(obs.shape[:-1], h, dtype=torch.long))
-        if deterministic:
-            return mean, memory
-        return self._sample(mean, self._act_log_std(z), generator, False, noise), memory
+        steps = torch.full(obs.shape[:-1], h, dtype=torch.long)
+        return self._act(obs, steps, generator, deterministic, noise), memory
 
 
 class OpenLoopGaussian(GaussianPolicy):
@@ -542,23 +543,15 @@ class RecurrentGaussian(GaussianPolicy):
 
     @torch.no_grad()
     def step(self, obs, h, memory, generator=None, deterministic=False, noise=None):
-        """One step of the cell, the equations of `_cell_forward` in blocks of 32
-        rows (`blocked_linear`); the memory is the module's ``[1, N, size]`` state
-        (a pair (h, c) for the LSTM)."""
+        """One step of the cell (`_cell_update`), its input and hidden projections in
+        blocks of 32 rows (`blocked_linear`); the memory is the module's ``[1, N,
+        size]`` state (a pair (h, c) for the LSTM)."""
+        lstm = self.cell == "lstm"
+        h, c = (memory[0][0], memory[1][0]) if lstm else (memory[0], None)
         gi = blocked_linear(obs, self.rnn.weight_ih_l0, self.rnn.bias_ih_l0)
-        h_prev = memory[0][0] if self.cell == "lstm" else memory[0]
-        gh = blocked_linear(h_prev, self.rnn.weight_hh_l0, self.rnn.bias_hh_l0)
-        if self.cell == "gru":
-            ir, iz, inn = gi.chunk(3, -1)
-            hr, hz, hn = gh.chunk(3, -1)
-            r, u = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
-            z = (1 - u) * torch.tanh(inn + r * hn) + u * h_prev
-            memory = z.unsqueeze(0)
-        else:
-            i, f, g, o = (gi + gh).chunk(4, -1)
-            c = torch.sigmoid(f) * memory[1][0] + torch.sigmoid(i) * torch.tanh(g)
-            z = torch.sigmoid(o) * torch.tanh(c)
-            memory = (z.unsqueeze(0), c.unsqueeze(0))
+        gh = blocked_linear(h, self.rnn.weight_hh_l0, self.rnn.bias_hh_l0)
+        z, c, _ = self._cell_update(gi, gh, h, c)
+        memory = (z.unsqueeze(0), c.unsqueeze(0)) if lstm else z.unsqueeze(0)
         mean = blocked_linear(z, self.mean_layer.weight, self.mean_layer.bias)
         if deterministic:
             return mean, memory
@@ -585,20 +578,26 @@ class RecurrentGaussian(GaussianPolicy):
         steps = []
         for k in range(H):
             gi, gh = seq[k] @ W_ih.T + b_ih, h @ W_hh.T + b_hh
-            if self.cell == "gru":
-                ir, iz, inn = gi.chunk(3, -1)
-                hr, hz, hn = gh.chunk(3, -1)
-                r, z = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
-                n = torch.tanh(inn + r * hn)
-                steps.append(dict(x=seq[k], h=h, r=r, z=z, n=n, hn=hn))
-                h = (1 - z) * n + z * h
-            else:
-                i, f, g, o = (gi + gh).chunk(4, -1)
-                i, f, g, o = torch.sigmoid(i), torch.sigmoid(f), torch.tanh(g), torch.sigmoid(o)
-                c_new = f * c + i * g
-                steps.append(dict(x=seq[k], h=h, c=c, i=i, f=f, g=g, o=o, tc=torch.tanh(c_new)))
-                h, c = o * torch.tanh(c_new), c_new
+            h_new, c, gates = self._cell_update(gi, gh, h, c)
+            steps.append(dict(x=seq[k], h=h, **gates))
+            h = h_new
         return steps
+
+    def _cell_update(self, gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor, c):
+        """The cell's equations (`_cell_forward`'s docstring) from the input and hidden
+        projections gi = W_ih x + b_ih and gh = W_hh h + b_hh: (h', c', the gates
+        BPTT needs); the GRU passes c through unchanged."""
+        if self.cell == "gru":
+            ir, iz, inn = gi.chunk(3, -1)
+            hr, hz, hn = gh.chunk(3, -1)
+            r, z = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
+            n = torch.tanh(inn + r * hn)
+            return (1 - z) * n + z * h, c, dict(r=r, z=z, n=n, hn=hn)
+        i, f, g, o = (gi + gh).chunk(4, -1)
+        i, f, g, o = torch.sigmoid(i), torch.sigmoid(f), torch.tanh(g), torch.sigmoid(o)
+        c_new = f * c + i * g
+        tc = torch.tanh(c_new)
+        return o * tc, c_new, dict(c=c, i=i, f=f, g=g, o=o, tc=tc)
 
     @torch.no_grad()
     def _trunk_score(self, cache, z, delta_z):

@@ -106,10 +106,18 @@ def make_policy(task: Task, seed: int = 0) -> GaussianMLP:
 # --- the methods: each returns env steps per second ------------------------------------
 
 
+class SimulateEnded(BatchSim):
+    """A BatchSim that ignores the sampler's ``hold``: episodes that ended are
+    simulated on to the end of the batch, as before mjrl held them still."""
+
+    def step(self, action, copy=True, hold=None):
+        return super().step(action, copy)
+
+
 class MjrlSampler:
-    def __init__(self, task, n, threads, engine="rollout", seconds=1.0):
+    def __init__(self, task, n, threads, engine="rollout", seconds=1.0, sim_cls=BatchSim):
         self.task, self.n = task, n
-        self.sim = BatchSim(task, n, nthread=threads, engine=engine)
+        self.sim = sim_cls(task, n, nthread=threads, engine=engine)
         self.policy = make_policy(task)
         self.norm = ObsNormalizer(task.obs_dim)
         self.gen = torch.Generator().manual_seed(0)
@@ -131,6 +139,9 @@ class MjrlSampler:
         # sampler stops once every episode has ended, and the steps after an
         # episode's end are not env steps (gymnasium and EnvPool reset and go on)
         self.env_steps = int(traj.mask.sum())
+        # the episode steps a sampler that simulates ended episodes on would step: the
+        # loop runs until the longest episode ends
+        self.simulated = int(traj.mask.sum(0).max()) * self.n
         return self.env_steps / dt
 
     def close(self):
@@ -426,6 +437,34 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     return rows
 
 
+def ended_table(n: int, threads: int, repeats: int, seconds: float) -> dict:
+    """Terminating tasks: the sampler holding ended episodes still against simulating
+    them to the end of the batch. The untrained policy's episodes end early and at
+    different steps, as in the first iterations of training."""
+    print(f"\n## terminating tasks: ended episodes held still vs simulated on, mjrl sampler "
+          f"(rollout engine), untrained policy, N = {n}, {threads} threads, {repeats} repeats "
+          f"of ~{seconds:g} s\n")
+    print("| task | running share of the batch's episode steps | held env steps/s | "
+          "simulated-on env steps/s | held / simulated on |\n|---|---|---|---|---|")
+    out = {}
+    for kind, task in (("cartpole", bench_task("cartpole")), ("hopper", registry.make("hopper"))):
+        methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds),
+                   "simulated on": MjrlSampler(task, n, threads, "rollout", seconds,
+                                               sim_cls=SimulateEnded)}
+        try:
+            rates = interleaved(methods, repeats)
+        finally:
+            for m in methods.values():
+                m.close()
+        ratio = [a / b for a, b in zip(rates["held"], rates["simulated on"], strict=True)]
+        share = methods["held"].env_steps / methods["held"].simulated
+        print(f"| {task.name} | {share:.2f} | {fmt_rate(rates['held'])} | "
+              f"{fmt_rate(rates['simulated on'])} | {fmt_ratio(ratio)} |")
+        out[kind] = {"task": task.name, "running_share": share, "rates": rates,
+                     "held/simulated": ratio}
+    return out
+
+
 def memory_probe(n: int, horizon: int, threads: int) -> dict:
     """Peak resident memory of sampling n episodes of horizon steps, in a fresh process."""
     # VmHWM, the peak resident set of this process image: ru_maxrss would inherit
@@ -502,6 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scaling-threads", default="1,2", help="thread counts of the scaling table")
     p.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     p.add_argument("--no-engines", action="store_true", help="skip the batch-engine rows")
+    p.add_argument("--no-ended", action="store_true",
+                   help="skip the terminating-task table (ended episodes held vs simulated on)")
     p.add_argument("--memory", action="store_true",
                    help="also measure peak memory of N=256 x H=1000 half-cheetah sampling")
     p.add_argument("--quick", action="store_true",
@@ -569,6 +610,8 @@ def main(argv=None) -> int:
         result["scaling"] = scaling_table([int(v) for v in args.scaling_n.split(",")],
                                           [int(v) for v in args.scaling_threads.split(",")],
                                           max(1, args.repeats - 1), args.seconds / 2, ok)
+    if not args.no_ended:
+        result["ended"] = ended_table(args.n, threads, args.repeats, args.seconds)
     if args.memory:
         result["memory"] = memory_probe(256, 1000, threads)
     if args.json:

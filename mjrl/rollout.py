@@ -226,7 +226,9 @@ def _run(policy, sim, normalize, state, out: dict, H: int, generator, determinis
 
     The loop does only what the next action needs (observe, normalize, act,
     step) plus the task's cost and termination hooks; masks, absorbing costs and
-    the cost checks are formed for all steps at once afterwards.
+    the cost checks are formed for all steps at once afterwards. Episodes that
+    ended (terminated or diverged) are held still: a `BatchSim` no longer
+    simulates them, since every later step of theirs is masked.
     """
     task = sim.task
     N, obs_dim = sim.n, task.obs_dim
@@ -273,7 +275,10 @@ def _run(policy, sim, normalize, state, out: dict, H: int, generator, determinis
         a_np = a.numpy()
         act[h] = a_np
         a_np = a_np.astype(np.float64)
-        next_state = sim.step(a_np) if step_fn is None else step_fn(a_np, copy=False)
+        if step_fn is None:
+            next_state = sim.step(a_np)
+        else:  # ended episodes are masked from here on: not simulated
+            next_state = step_fn(a_np, copy=False, hold=ended if ended.any() else None)
         cost_raw[h] = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,),
                                "cost()")
         diverged[h] = sim.diverged

@@ -346,24 +346,38 @@ class BatchSim:
             sensor_slices=self.sensor_slices, models=self._episode_models,
         )
 
-    def step(self, action: np.ndarray, copy: bool = True) -> State:
+    def step(self, action: np.ndarray, copy: bool = True,
+             hold: np.ndarray | None = None) -> State:
         """Hold ``action`` ([N, nu]) for one control step; return the new state
-        (``copy=False``: as views, see `state`)."""
+        (``copy=False``: as views, see `state`).
+
+        ``hold`` ([N] bool, optional): episodes not to simulate, such as those that
+        have ended. They keep their state, as a diverged episode does, and are not
+        flagged; the others step exactly as they would in the whole batch.
+        """
         action = np.asarray(action, dtype=np.float64)
         bad = None
         if not np.isfinite(action).all():
             bad = ~np.isfinite(action).all(axis=1)
             action = np.where(bad[:, None], 0.0, action)
+        ids = None
+        if hold is not None:
+            hold = np.asarray(hold, dtype=bool).reshape(self.n)
+            ids = np.flatnonzero(~hold) if hold.any() else None
+            if bad is not None:
+                bad &= ~hold
         if self._pool is not None:
-            new_x, new_sensor, warned = self._advance_rollout(action)
+            new_x, new_sensor, warned = self._advance_rollout(action, ids)
         else:
-            new_x, new_sensor, warned = self._advance_batch(action)
+            new_x, new_sensor, warned = self._advance_batch(action, ids)
         # MuJoCo resets a diverged MjData (time back to 0) and steps on, and the
         # rollout engine stops stepping an episode that warned: either way the
         # control step advanced time by less than frame_skip substeps.
         slow = new_x[:, self._time_index] < self._time + self._min_advance
         if warned is not None:
             slow |= warned
+        if ids is not None:
+            slow &= ~hold
         if bad is not None or slow.any() or not np.isfinite(new_x).all():
             bad = slow | ~np.isfinite(new_x).all(axis=1) | (False if bad is None else bad)
             self.diverged |= bad
@@ -378,28 +392,46 @@ class BatchSim:
         self.step_index += 1
         return self.state(copy)
 
-    def _advance_rollout(self, action: np.ndarray):
-        control, control_spec = self._control_input(action)
-        self._pool.rollout(
-            self._models, self._datas, self._x, control, control_spec=control_spec,
-            skip_checks=True, nstep=self.task.frame_skip,
-            state=self._state_out, sensordata=self._sensor_out,
-            chunk_size=self.chunk_size,
-        )
-        return self._state_out[:, -1], self._sensor_out[:, -1], None
+    def _advance_rollout(self, action: np.ndarray, ids: np.ndarray | None):
+        """Step every episode, or only episodes ``ids``: rollout is stateless, so
+        an episode's step does not depend on which others share the call."""
+        control, control_spec = self._control_input(action)  # hooks see all N
+        if ids is None:
+            self._pool.rollout(
+                self._models, self._datas, self._x, control, control_spec=control_spec,
+                skip_checks=True, nstep=self.task.frame_skip,
+                state=self._state_out, sensordata=self._sensor_out,
+                chunk_size=self.chunk_size,
+            )
+            return self._state_out[:, -1], self._sensor_out[:, -1], None
+        new_x, new_sensor = self._x.copy(), self._sensordata.copy()
+        k = len(ids)
+        if k:
+            self._pool.rollout(
+                [self._models[i] for i in ids], self._datas, self._x[ids], control[ids],
+                control_spec=control_spec, skip_checks=True, nstep=self.task.frame_skip,
+                state=self._state_out[:k], sensordata=self._sensor_out[:k],
+                chunk_size=min(self.chunk_size, -(-k // self.nthread)),
+            )
+            new_x[ids] = self._state_out[:k, -1]
+            new_sensor[ids] = self._sensor_out[:k, -1]
+        return new_x, new_sensor, None
 
-    def _advance_batch(self, action: np.ndarray):
+    def _advance_batch(self, action: np.ndarray, ids: np.ndarray | None):
         b, v, lay, x = self._batch, self._views, self.layout, self._new_x
         v["ctrl"][:] = self.task.applied_control(action)
         force = self.task.applied_force(self.n, self.task.frame_skip)
         before = b.warning[:, self._warn_idx, 1].copy()
         failed = np.zeros(self.n, dtype=bool)
         try:
-            if force is None:
-                b.step(nstep=self.task.frame_skip)
+            if ids is not None and not len(ids):
+                pass  # every episode is held
+            elif force is None:
+                b.step(ids=ids, nstep=self.task.frame_skip)
             else:  # per-substep qfrc_applied; ctrl stays as written into the rows
-                b.rollout(self.task.frame_skip, np.asarray(force, dtype=np.float64),
-                          control_spec=QFRC_SPEC, record=())
+                force = np.asarray(force, dtype=np.float64)
+                b.rollout(self.task.frame_skip, force if ids is None else force[ids],
+                          control_spec=QFRC_SPEC, record=(), ids=ids)
         except mujoco.batch.SimulationError as exc:  # those episodes kept their state
             failed[exc.ids] = True
         warned = (b.warning[:, self._warn_idx, 1] != before).any(axis=1) | failed

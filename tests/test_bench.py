@@ -86,3 +86,14 @@ def test_mjrl_rate_counts_only_the_steps_episodes_ran():
     # the untrained policy drops the pole long before 1000 steps
     assert 8 <= sampler.env_steps < 8 * 1000
     sampler.close()
+
+
+def test_the_terminating_task_table_compares_held_and_simulated_on_episodes(capsys):
+    out = throughput.ended_table(8, 1, repeats=1, seconds=0.02)
+    assert set(out) == {"cartpole", "hopper"}
+    for row in out.values():
+        # untrained episodes end at different steps, so part of the batch stood still
+        assert 0 < row["running_share"] < 1
+        assert len(row["held/simulated"]) == 1 and row["held/simulated"][0] > 0
+    printed = capsys.readouterr().out
+    assert "| hopper |" in printed and "held / simulated on" in printed

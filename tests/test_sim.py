@@ -271,6 +271,79 @@ def test_sampling_stops_once_every_episode_has_ended():
         assert (traj.time[L:, n] == traj.time[L, n]).all() and traj.time[L, n] > 0
 
 
+@pytest.mark.parametrize("engine", ["rollout", "batch"])
+@pytest.mark.parametrize("forces", [False, True])
+def test_held_episodes_keep_their_state_and_the_rest_step_as_in_the_whole_batch(engine, forces):
+    import mjrl
+
+    task = registry.make("hopper")
+    if forces:  # the rollout engine's control with qfrc_applied; Batch.rollout with ids
+        task = mjrl.with_options(task, process_noise=0.3)
+    hold = np.array([False, True, False, True, True, False])
+    out = {}
+    for held in (False, True):
+        sim = BatchSim(task, 6, nthread=2, engine=engine)
+        s = sim.reset(np.random.default_rng(1))
+        start = s  # the reset also seeds the process noise: both runs draw the same
+        rng = np.random.default_rng(2)
+        for _ in range(6):
+            s = sim.step(rng.uniform(-1, 1, (6, 3)), hold=hold if held else None)
+        out[held] = s, start, sim
+    (full, _, _), (part, start, sim) = out[False], out[True]
+    assert not sim.diverged.any()
+    # held: exactly where they started, time included; the rest as in the whole batch
+    np.testing.assert_array_equal(part.qpos[hold], start.qpos[hold])
+    np.testing.assert_array_equal(part.qvel[hold], start.qvel[hold])
+    np.testing.assert_array_equal(part.time[hold], start.time[hold])
+    np.testing.assert_array_equal(part.sensordata[hold], start.sensordata[hold])
+    np.testing.assert_array_equal(part.qpos[~hold], full.qpos[~hold])
+    np.testing.assert_array_equal(part.qvel[~hold], full.qvel[~hold])
+    assert (part.time[~hold] > start.time[~hold]).all()
+    # every episode held: nothing moves, nothing is flagged
+    before = sim.state()
+    after = sim.step(np.zeros((6, 3)), hold=np.ones(6, dtype=bool))
+    np.testing.assert_array_equal(after.qpos, before.qpos)
+    assert not sim.diverged.any()
+
+
+@pytest.mark.parametrize("engine", ["rollout", "batch"])
+def test_ended_episodes_are_not_simulated_and_the_episodes_are_unchanged(engine):
+    """The sampler holds terminated episodes still instead of simulating them to the
+    end of the batch; every trajectory is bit for bit what simulating them gives."""
+    import torch
+
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+    from mjrl.rollout import sample
+
+    class SimulateAll(BatchSim):  # the sampler's hold= ignored
+        def step(self, action, copy=True, hold=None):
+            return super().step(action, copy)
+
+    task = registry.make("hopper")
+    torch.manual_seed(0)
+    policy = GaussianMLP(task.obs_dim, task.act_dim, hidden=(16,), init_log_std=1.0)
+    trajs, sims = [], []
+    for cls in (SimulateAll, BatchSim):
+        sim = cls(task, 12, nthread=2, engine=engine)
+        trajs.append(sample(policy, sim, ObsNormalizer(task.obs_dim), np.random.default_rng(0),
+                            generator=torch.Generator().manual_seed(0), horizon=1000,
+                            record_qpos=True))
+        sims.append(sim)
+    every, held = trajs
+    for k in ("obs", "raw_obs", "act", "cost", "mask", "terminated", "diverged", "final_obs"):
+        assert torch.equal(getattr(every, k), getattr(held, k)), k
+    np.testing.assert_array_equal(every.qpos, held.qpos)
+    np.testing.assert_array_equal(every.time, held.time)
+    length = held.mask.sum(0).long().numpy()
+    assert held.terminated.all() and length.min() < length.max()  # ended at different steps
+    # held episodes stopped at their terminal state; simulated ones went on
+    end_time = held.time[length, np.arange(12)]
+    np.testing.assert_array_equal(sims[1].state().time, end_time)
+    early = length < length.max()
+    assert (sims[0].state().time[early] > end_time[early]).all()
+
+
 def test_lanes_start_where_the_policies_blocks_of_rows_do():
     from mjrl.policies import ROW_BLOCK
     from mjrl.sim import MIN_LANE, lane_edges

@@ -24,7 +24,8 @@ Writes into ``--out`` (default docs/results/):
 
 Every finished run is saved in ``learning.json`` at once. An interrupted invocation
 is continued by running the same command with ``--resume``: the runs it would train
-identically (same task, seed, budget, config and ``--curve-points``) are taken from
+identically (same task, seed, budget, config and ``--curve-points``, and the same CPU
+and MuJoCo, torch and numpy versions, see `software`) are taken from
 ``learning.json``, the others are trained. The runs are seeded, so the table is the
 one an uninterrupted invocation would write; it says how many runs were carried over.
 The same holds after changing the command, say one task's budget or tuned defaults:
@@ -39,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import platform
 import shlex
 import sys
 import time
@@ -82,14 +84,14 @@ def _same_run(saved: dict, want: dict) -> bool:
 
 def run_config(task: str, env_steps: int, seed: int, args, record: bool):
     """The TrainConfig of one run: the task's tuned defaults, ``--set``, the budget."""
-    from mjrl.config import ConfigError, fit_task_defaults, for_task
+    from mjrl.config import ConfigError, fit_task_defaults, for_task, npg_ignores_lr
 
     overrides = dict(kv.split("=", 1) for kv in args.set)
     cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
                    record_episodes=1 if record else 0, threads=args.threads)
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="--set"), overrides)
-    if "lr" in overrides and cfg.optimizer == "npg":  # it would be silently unused
-        source = "--set" if "optimizer" in overrides else f"tasks/{task}.toml"
+    source = npg_ignores_lr(cfg, overrides, [(overrides, "--set")])
+    if source:
         raise ConfigError(f"--set lr has no effect on {task}, whose optimizer is npg (from "
                           f"{source}); set npg_delta, or optimizer=adam to use lr")
     # The budget is in env steps (max_env_steps); episodes that terminate early
@@ -97,6 +99,31 @@ def run_config(task: str, env_steps: int, seed: int, args, record: bool):
     # (every episode takes at least one step).
     iterations = max(1, math.ceil(env_steps / cfg.validate().batch_episodes))
     return cfg.with_overrides({"iterations": iterations, "max_env_steps": env_steps}).validate()
+
+
+def software() -> dict:
+    """What a run's numbers depend on besides its config: the CPU and the versions of
+    the libraries that do its arithmetic. A seeded run trains bit for bit the same
+    only with all of them the same; chaotic tasks (swimmer, half-cheetah) end
+    elsewhere under another MuJoCo version (docs/results/tuning.md, "Reproducing")."""
+    import mujoco
+    import torch
+
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")),
+                       cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "mujoco": mujoco.__version__, "torch": torch.__version__,
+            "numpy": np.__version__}
+
+
+def _software_text(sw: dict | None) -> str:
+    if not sw:
+        return "no versions recorded"
+    return f"mujoco {sw['mujoco']}, torch {sw['torch']}, numpy {sw['numpy']} on {sw['cpu']}"
 
 
 def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: bool) -> dict:
@@ -136,7 +163,7 @@ def run_one(task: str, env_steps: int, seed: int, args, run_dir: Path, record: b
     return {"task": task, "seed": seed, "config": cfg.__dict__, "curve": curve,
             "env_steps": result.metrics[-1]["env_steps"], "train_seconds": train_wall,
             "wall_seconds": wall, "benchmark": result.learner.task.benchmark,
-            "run_dir": str(run_dir)}
+            "run_dir": str(run_dir), "software": software()}
 
 
 def _num(x: float, digits: int = 3) -> str:
@@ -175,8 +202,11 @@ def table(runs: dict[str, list[dict]], command: str) -> str:
         lines.append(f"| {task} | {steps:,} | {wall:.0f} | {_pm(init)} | {_pm(final)} | {fr} "
                      f"| {score} | {ANCHORS.get(task, '-')} |")
     seeds = sorted({r["seed"] for rs in runs.values() for r in rs})
+    made = sorted({_software_text(r.get("software")) for rs in runs.values() for r in rs})
     lines += ["", f"Seeds: {', '.join(map(str, seeds))}. Curves: `learning-<task>.png`; "
-              "raw points: `learning.json`. The tuned defaults are in `tasks/<task>.toml`.", ""]
+              "raw points: `learning.json`. The tuned defaults are in `tasks/<task>.toml`.",
+              f"Made with {'; '.join(made)} (a seed reproduces bit for bit only with the "
+              "same).", ""]
     return "\n".join(lines)
 
 
@@ -227,9 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--resume", action="store_true",
                    help="reuse the finished runs saved in --out's learning.json that this "
-                        "command would train identically (same task, seed, budget, config "
-                        "and --curve-points), and train the rest: continues an interrupted "
-                        "invocation, or one whose command or task defaults changed since")
+                        "command would train identically (same task, seed, budget, config, "
+                        "--curve-points, CPU and library versions), and train the rest: "
+                        "continues an interrupted invocation, or one whose command or task "
+                        "defaults changed since")
     p.add_argument("--screenshots", action="store_true",
                    help="render screenshot-<task>.png of seed 0's final policy (needs Vulkan)")
     p.add_argument("--screenshot-step", type=int, default=None,
@@ -274,6 +305,7 @@ def main(argv: list[str] | None = None) -> dict:
                              "move it away to start afresh") from None
     runs: dict[str, list[dict]] = {}
     reused = 0
+    here = software()
     t0 = time.perf_counter()
     for task, budget in zip(tasks, budgets, strict=True):
         runs[task] = []
@@ -282,10 +314,15 @@ def main(argv: list[str] | None = None) -> dict:
             old = carried.get((task, seed))
             # a finished run is reused only if this command would train exactly that run
             want = json.loads(json.dumps(run_config(task, budget, seed, args, record).__dict__))
-            if old is not None and _same_run(old["config"], want):
+            if old is not None and _same_run(old["config"], want) \
+                    and old.get("software") == here:
                 r, reused = old, reused + 1
                 how = f"carried over from {saved_path}"
             else:
+                if old is not None and _same_run(old["config"], want):
+                    print(f"{task} seed {seed}: retrained, saved with "
+                          f"{_software_text(old.get('software'))}, this machine has "
+                          f"{_software_text(here)}", flush=True)
                 r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
                             record=record)
                 how = f"{r['train_seconds']:.0f} s"

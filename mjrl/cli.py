@@ -11,7 +11,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from mjrl.config import TrainConfig, coerce, fit_task_defaults, for_task, read_toml
+from mjrl.config import TrainConfig, coerce, fit_task_defaults, for_task, npg_ignores_lr, read_toml
 from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted, user_error_exit
 
 
@@ -142,9 +142,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg = cfg.with_overrides(data, origin=str(args.config))
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="command line"),
                             {**data, **overrides})
-    if "lr" in overrides and cfg.optimizer == "npg":  # it would be silently unused
-        source = ("the command line" if "optimizer" in overrides else
-                  args.config if "optimizer" in data else f"tasks/{cfg.task}.toml")
+    source = npg_ignores_lr(cfg, overrides, [(overrides, "the command line"), (data, args.config)])
+    if source:
         raise ConfigError(f"--lr has no effect with optimizer = \"npg\" (from {source}), "
                           "whose step is set by --npg-delta; give --npg-delta, or "
                           "--optimizer adam to use --lr")

@@ -296,6 +296,19 @@ def fit_task_defaults(cfg: TrainConfig, given: dict) -> TrainConfig:
     return cfg
 
 
+def npg_ignores_lr(cfg: TrainConfig, given: dict, origins: list[tuple[dict, str]]) -> str | None:
+    """Where ``optimizer = "npg"`` came from, when ``given`` (set by the user) has an
+    ``lr`` that npg would silently ignore (its step is ``npg_delta``); else None.
+
+    ``origins``: (keys, name) pairs, most specific first, that may have set the
+    optimizer; otherwise it came from the task's tuned defaults.
+    """
+    if "lr" not in given or cfg.optimizer != "npg":
+        return None
+    return next((name for keys, name in origins if "optimizer" in keys),
+                f"tasks/{cfg.task}.toml")
+
+
 def to_toml(cfg: TrainConfig) -> str:
     """Serialize as flat TOML that `load_toml` reads back to an equal config."""
     lines = ["# mjrl training configuration", "[train]"]

@@ -92,6 +92,34 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     assert trained == [0, 1]
 
 
+def test_resume_retrains_runs_made_with_other_library_versions(tmp_path, monkeypatch, capsys):
+    """A seed trains bit for bit the same only with the same CPU and MuJoCo, torch and
+    numpy: a run saved with others (or with none recorded) is trained again."""
+    out = tmp_path / "results"
+    argv = _two_tiny_seeds(out, tmp_path / "runs")
+    learning.main(argv)
+    here = learning.software()
+    assert set(here) == {"cpu", "mujoco", "torch", "numpy"}
+    text = (out / "learning.md").read_text()
+    assert f"Made with mujoco {here['mujoco']}, torch {here['torch']}, numpy " in text
+    saved = json.loads((out / "learning.json").read_text())
+    assert [r["software"] for r in saved["runs"]["point-mass-reach"]] == [here, here]
+    saved["runs"]["point-mass-reach"][0]["software"]["mujoco"] = "0.0.1"
+    del saved["runs"]["point-mass-reach"][1]["software"]
+    (out / "learning.json").write_text(json.dumps(saved))
+    trained = []
+    real = learning.run_one
+    monkeypatch.setattr(learning, "run_one",
+                        lambda task, steps, seed, *a, **k: trained.append(seed)
+                        or real(task, steps, seed, *a, **k))
+    capsys.readouterr()
+    learning.main([*argv, "--resume"])
+    assert trained == [0, 1]
+    said = capsys.readouterr().out
+    assert "point-mass-reach seed 0: retrained, saved with mujoco 0.0.1" in said
+    assert "point-mass-reach seed 1: retrained, saved with no versions recorded" in said
+
+
 def test_resume_after_a_changed_command_retrains_only_the_changed_runs(tmp_path,
                                                                        monkeypatch):
     """A new budget for one task retrains that task only; another --curve-points, whose

@@ -437,32 +437,36 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     return rows
 
 
-def ended_table(n: int, threads: int, repeats: int, seconds: float) -> dict:
+def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     """Terminating tasks: the sampler holding ended episodes still against simulating
     them to the end of the batch. The untrained policy's episodes end early and at
-    different steps, as in the first iterations of training."""
+    different steps, as in the first iterations of training. N = 32 is hopper's and
+    walker2d's training batch (one lane on the thread pool); N = 64 runs two lanes."""
     print(f"\n## terminating tasks: ended episodes held still vs simulated on, mjrl sampler "
-          f"(rollout engine), untrained policy, N = {n}, {threads} threads, {repeats} repeats "
+          f"(rollout engine), untrained policy, {threads} threads, {repeats} repeats "
           f"of ~{seconds:g} s\n")
-    print("| task | running share of the batch's episode steps | held env steps/s | "
-          "simulated-on env steps/s | held / simulated on |\n|---|---|---|---|---|")
-    out = {}
-    for kind, task in (("cartpole", bench_task("cartpole")), ("hopper", registry.make("hopper"))):
-        methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds),
-                   "simulated on": MjrlSampler(task, n, threads, "rollout", seconds,
-                                               sim_cls=SimulateEnded)}
-        try:
-            rates = interleaved(methods, repeats)
-        finally:
-            for m in methods.values():
-                m.close()
-        ratio = [a / b for a, b in zip(rates["held"], rates["simulated on"], strict=True)]
-        share = methods["held"].env_steps / methods["held"].simulated
-        print(f"| {task.name} | {share:.2f} | {fmt_rate(rates['held'])} | "
-              f"{fmt_rate(rates['simulated on'])} | {fmt_ratio(ratio)} |")
-        out[kind] = {"task": task.name, "running_share": share, "rates": rates,
-                     "held/simulated": ratio}
-    return out
+    print("| task | N | lanes | running share of the simulated-on episode steps | held env "
+          "steps/s | simulated-on env steps/s | held / simulated on |\n"
+          "|---|---|---|---|---|---|---|")
+    rows = []
+    for task in (bench_task("cartpole"), registry.make("hopper")):
+        for n in ns:
+            methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds),
+                       "simulated on": MjrlSampler(task, n, threads, "rollout", seconds,
+                                                   sim_cls=SimulateEnded)}
+            try:
+                rates = interleaved(methods, repeats)
+            finally:
+                for m in methods.values():
+                    m.close()
+            ratio = [a / b for a, b in zip(rates["held"], rates["simulated on"], strict=True)]
+            share = methods["held"].env_steps / methods["held"].simulated
+            lanes = methods["held"].sim.lanes
+            print(f"| {task.name} | {n} | {lanes} | {share:.2f} | {fmt_rate(rates['held'])} | "
+                  f"{fmt_rate(rates['simulated on'])} | {fmt_ratio(ratio)} |")
+            rows.append({"task": task.name, "n": n, "lanes": lanes, "running_share": share,
+                         "rates": rates, "held/simulated": ratio})
+    return rows
 
 
 def memory_probe(n: int, horizon: int, threads: int) -> dict:
@@ -611,7 +615,8 @@ def main(argv=None) -> int:
                                           [int(v) for v in args.scaling_threads.split(",")],
                                           max(1, args.repeats - 1), args.seconds / 2, ok)
     if not args.no_ended:
-        result["ended"] = ended_table(args.n, threads, args.repeats, args.seconds)
+        result["ended"] = ended_table(sorted({32, args.n}), threads, args.repeats,
+                                      args.seconds)
     if args.memory:
         result["memory"] = memory_probe(256, 1000, threads)
     if args.json:

@@ -28,6 +28,10 @@ episode by the batch engine) or whose time did not advance by the control step
 stepping an episode that warned) is flagged in ``diverged``. Its state is
 frozen at the last good value so it never poisons the rest of the batch.
 
+Held episodes: ``step(action, hold=mask)`` does not simulate the masked episodes
+(they keep their state, unflagged); `mjrl.rollout.sample` holds those that have
+terminated or diverged, whose later steps are masked anyway.
+
 Lanes (rollout engine): with more than one simulator thread the batch is split into ``lanes``
 contiguous blocks of episodes, each a single-threaded BatchSim of its own.
 `mjrl.rollout.sample` drives every lane from its own Python thread (the

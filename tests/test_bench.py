@@ -89,9 +89,10 @@ def test_mjrl_rate_counts_only_the_steps_episodes_ran():
 
 
 def test_the_terminating_task_table_compares_held_and_simulated_on_episodes(capsys):
-    out = throughput.ended_table(8, 1, repeats=1, seconds=0.02)
-    assert set(out) == {"cartpole", "hopper"}
-    for row in out.values():
+    out = throughput.ended_table([8], 1, repeats=1, seconds=0.02)
+    assert [(r["task"], r["n"], r["lanes"]) for r in out] == [
+        ("inverted-pendulum-bench", 8, 1), ("hopper", 8, 1)]
+    for row in out:
         # untrained episodes end at different steps, so part of the batch stood still
         assert 0 < row["running_share"] < 1
         assert len(row["held/simulated"]) == 1 and row["held/simulated"][0] > 0

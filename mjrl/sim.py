@@ -400,25 +400,22 @@ class BatchSim:
         """Step every episode, or only episodes ``ids``: rollout is stateless, so
         an episode's step does not depend on which others share the call."""
         control, control_spec = self._control_input(action)  # hooks see all N
-        if ids is None:
-            self._pool.rollout(
-                self._models, self._datas, self._x, control, control_spec=control_spec,
-                skip_checks=True, nstep=self.task.frame_skip,
-                state=self._state_out, sensordata=self._sensor_out,
-                chunk_size=self.chunk_size,
-            )
-            return self._state_out[:, -1], self._sensor_out[:, -1], None
-        new_x, new_sensor = self._x.copy(), self._sensordata.copy()
-        k = len(ids)
+        models, x, chunk = self._models, self._x, self.chunk_size
+        if ids is not None:
+            models, x, control = [models[i] for i in ids], x[ids], control[ids]
+            chunk = min(chunk, -(-len(ids) // self.nthread))
+        k = len(x)
         if k:
             self._pool.rollout(
-                [self._models[i] for i in ids], self._datas, self._x[ids], control[ids],
-                control_spec=control_spec, skip_checks=True, nstep=self.task.frame_skip,
-                state=self._state_out[:k], sensordata=self._sensor_out[:k],
-                chunk_size=min(self.chunk_size, -(-k // self.nthread)),
+                models, self._datas, x, control, control_spec=control_spec,
+                skip_checks=True, nstep=self.task.frame_skip,
+                state=self._state_out[:k], sensordata=self._sensor_out[:k], chunk_size=chunk,
             )
-            new_x[ids] = self._state_out[:k, -1]
-            new_sensor[ids] = self._sensor_out[:k, -1]
+        if ids is None:
+            return self._state_out[:, -1], self._sensor_out[:, -1], None
+        new_x, new_sensor = self._x.copy(), self._sensordata.copy()
+        new_x[ids] = self._state_out[:k, -1]
+        new_sensor[ids] = self._sensor_out[:k, -1]
         return new_x, new_sensor, None
 
     def _advance_batch(self, action: np.ndarray, ids: np.ndarray | None):

@@ -54,6 +54,19 @@ def _two_tiny_seeds(out: Path, runs: Path) -> list[str]:
             "--set", "horizon=20", "--set", "record_every=0"]
 
 
+def _record_training(monkeypatch, key) -> list:
+    """The runs `learning.main` trains from here on, as ``key(task, seed)``, in order."""
+    trained = []
+    real = learning.run_one
+
+    def run_one(task, steps, seed, *a, **k):
+        trained.append(key(task, seed))
+        return real(task, steps, seed, *a, **k)
+
+    monkeypatch.setattr(learning, "run_one", run_one)
+    return trained
+
+
 def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     """An interrupted invocation, continued with --resume, trains only the missing runs,
     and ends with the table an uninterrupted one writes."""
@@ -64,11 +77,7 @@ def test_resume_reuses_finished_runs_of_the_same_command(tmp_path, monkeypatch):
     # as if interrupted during seed 1: only seed 0 was saved
     saved["runs"]["point-mass-reach"] = saved["runs"]["point-mass-reach"][:1]
     (out / "learning.json").write_text(json.dumps(saved))
-    trained = []
-    real = learning.run_one
-    monkeypatch.setattr(learning, "run_one",
-                        lambda task, steps, seed, *a, **k: trained.append(seed)
-                        or real(task, steps, seed, *a, **k))
+    trained = _record_training(monkeypatch, lambda task, seed: seed)
     again = learning.main([*argv, "--resume"])
     assert trained == [1]
     assert [r["curve"] for r in again["point-mass-reach"]] == \
@@ -107,11 +116,7 @@ def test_resume_retrains_runs_made_with_other_library_versions(tmp_path, monkeyp
     saved["runs"]["point-mass-reach"][0]["software"]["mujoco"] = "0.0.1"
     del saved["runs"]["point-mass-reach"][1]["software"]
     (out / "learning.json").write_text(json.dumps(saved))
-    trained = []
-    real = learning.run_one
-    monkeypatch.setattr(learning, "run_one",
-                        lambda task, steps, seed, *a, **k: trained.append(seed)
-                        or real(task, steps, seed, *a, **k))
+    trained = _record_training(monkeypatch, lambda task, seed: seed)
     capsys.readouterr()
     learning.main([*argv, "--resume"])
     assert trained == [0, 1]
@@ -127,11 +132,7 @@ def test_resume_after_a_changed_command_retrains_only_the_changed_runs(tmp_path,
     out, runs = tmp_path / "results", tmp_path / "runs"
     argv = _two_tiny_seeds(out, runs)
     learning.main(argv)
-    trained = []
-    real = learning.run_one
-    monkeypatch.setattr(learning, "run_one",
-                        lambda task, steps, seed, *a, **k: trained.append((task, seed))
-                        or real(task, steps, seed, *a, **k))
+    trained = _record_training(monkeypatch, lambda task, seed: (task, seed))
     two = [*argv, "--tasks", "point-mass-reach,reacher", "--env-steps", "160,80"]
     learning.main([*two, "--resume"])
     assert trained == [("reacher", 0), ("reacher", 1)]  # point-mass-reach carried over

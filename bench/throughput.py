@@ -47,7 +47,7 @@ import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
 
-from mjrl import registry
+from mjrl import registry, rollout
 from mjrl.errors import user_error_exit
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
@@ -112,6 +112,24 @@ class SimulateEnded(BatchSim):
 
     def step(self, action, copy=True, hold=None):
         return super().step(action, copy)
+
+
+class Interleaving:
+    """Makes a sampler's lanes interleave their Python as before mjrl had them take
+    turns (`mjrl.rollout._Turn`), for the turns table."""
+
+    def __init__(self, sampler):
+        self.sampler = sampler
+
+    def run(self) -> float:
+        rollout._TAKE_TURNS = False
+        try:
+            return self.sampler.run()
+        finally:
+            rollout._TAKE_TURNS = True
+
+    def close(self):
+        self.sampler.close()
 
 
 class MjrlSampler:
@@ -469,6 +487,38 @@ def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     return rows
 
 
+def turns_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
+    """Lanes taking turns at Python (the default) against interleaving it: the same
+    episodes, another schedule. Needs two or more lanes, so threads >= 2 and
+    N >= 64."""
+    print(f"\n## lanes: taking turns at Python vs interleaving it, mjrl sampler (rollout "
+          f"engine), {threads} threads, {repeats} repeats of ~{seconds:g} s\n")
+    if threads < 2:
+        print("(skipped: one thread samples in one lane)")
+        return []
+    print("| task | N | lanes | turns env steps/s | interleaved env steps/s | "
+          "turns / interleaved |\n|---|---|---|---|---|---|")
+    rows = []
+    for kind in ("half-cheetah", "cartpole"):
+        task = bench_task(kind)
+        for n in ns:
+            methods = {"turns": MjrlSampler(task, n, threads, "rollout", seconds),
+                       "interleaved": Interleaving(
+                           MjrlSampler(task, n, threads, "rollout", seconds))}
+            try:
+                rates = interleaved(methods, repeats)
+            finally:
+                for m in methods.values():
+                    m.close()
+            ratio = [a / b for a, b in zip(rates["turns"], rates["interleaved"], strict=True)]
+            lanes = methods["turns"].sim.lanes
+            print(f"| {task.name} | {n} | {lanes} | {fmt_rate(rates['turns'])} | "
+                  f"{fmt_rate(rates['interleaved'])} | {fmt_ratio(ratio)} |")
+            rows.append({"task": task.name, "n": n, "lanes": lanes, "rates": rates,
+                         "turns/interleaved": ratio})
+    return rows
+
+
 def memory_probe(n: int, horizon: int, threads: int) -> dict:
     """Peak resident memory of sampling n episodes of horizon steps, in a fresh process."""
     # VmHWM, the peak resident set of this process image: ru_maxrss would inherit
@@ -547,6 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-engines", action="store_true", help="skip the batch-engine rows")
     p.add_argument("--no-ended", action="store_true",
                    help="skip the terminating-task table (ended episodes held vs simulated on)")
+    p.add_argument("--no-turns", action="store_true",
+                   help="skip the lanes table (taking turns at Python vs interleaving it)")
     p.add_argument("--memory", action="store_true",
                    help="also measure peak memory of N=256 x H=1000 half-cheetah sampling")
     p.add_argument("--quick", action="store_true",
@@ -617,6 +669,10 @@ def main(argv=None) -> int:
     if not args.no_ended:
         result["ended"] = ended_table(sorted({32, args.n}), threads, args.repeats,
                                       args.seconds)
+    if not args.no_turns:
+        # many short repeats: the gain is a few per cent, the noise of one run ~10%
+        result["turns"] = turns_table(sorted({64, 256, args.n}), threads, 4 * args.repeats,
+                                      args.seconds / 3)
     if args.memory:
         result["memory"] = memory_probe(256, 1000, threads)
     if args.json:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import inspect
 import threading
+from collections import deque
 from concurrent.futures import wait
 from dataclasses import dataclass
 
@@ -133,16 +134,24 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
                                          dtype=_param_dtype(policy)) for _ in range(H)])
     lanes = sim.lane_sims()
     stop = threading.Event()
+    turns = _Turns() if _TAKE_TURNS else None
 
     def run_lane(lo, hi, lane):
+        turn = None if turns is None else _Turn(turns, stop)
         try:
+            if turn is not None:
+                turn.take()
             lane_state = lane.set_state(_slice_state(state, lo, hi))
             with torch.no_grad():
                 return _run(policy, lane, normalize, lane_state, buf.view(lo, hi), H, None,
-                            deterministic, None if noise is None else noise[:, lo:hi], stop)
+                            deterministic, None if noise is None else noise[:, lo:hi], stop,
+                            turn)
         except BaseException:
             stop.set()  # the other lanes stop at their next step
             raise
+        finally:
+            if turn is not None:
+                turn.give()
 
     futures = [sim.lane_executor().submit(run_lane, *lane) for lane in lanes[1:]]
     try:
@@ -154,6 +163,79 @@ def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, rec
     final_o = np.concatenate(finals)
     sim.gather_lanes()
     return buf.trajectories(final_o, normalize)
+
+
+# Lanes take turns at Python (`_Turn`); False lets their Python interleave, as
+# before (for benchmarks: bench/throughput.py compares the two).
+_TAKE_TURNS = True
+
+
+class _Turns:
+    """The lanes' turns at running Python, first come first served (see `_Turn`)."""
+
+    def __init__(self):
+        self.mutex = threading.Lock()
+        self.taken = False
+        self.waiting: deque[_Turn] = deque()
+
+
+class _Turn:
+    """A lane's turn at running Python: taken while the lane runs its policy, its
+    task hooks and its bookkeeping, given up while its native step runs.
+
+    With the GIL only one lane runs Python at a time anyway, but each torch op
+    releases the GIL for a moment, and a lane waiting for it gets it: the lanes'
+    Python then interleaves op by op, every lane's Python phase stretches to about
+    the sum of all of them, and the lanes drift into stepping in lockstep, all in
+    Python or all in MuJoCo at once. Taking turns keeps one lane's Python in one
+    piece, so that it finishes and starts its physics while the next lane runs its
+    Python (half-cheetah, N = 64, 2 lanes: +5-6% env steps per second). Turns go in
+    the order they were asked for, so a lane whose physics is quick cannot take
+    them back before the others. Only the schedule changes; the episodes are the
+    same bit for bit.
+    """
+
+    def __init__(self, turns: _Turns, stop: threading.Event):
+        self.turns, self.stop, self.held = turns, stop, False
+        self.called = threading.Event()
+
+    def take(self) -> None:
+        turns = self.turns
+        with turns.mutex:
+            if not turns.taken:
+                turns.taken = self.held = True
+                return
+            self.called.clear()
+            turns.waiting.append(self)
+        while not self.called.wait(0.05):
+            if self.stop.is_set():  # a lane failed, maybe with the turn: go on to stop
+                with turns.mutex:
+                    if self in turns.waiting:
+                        turns.waiting.remove(self)
+                        return
+                break  # called meanwhile
+        self.held = True
+
+    def give(self) -> None:
+        if not self.held:
+            return
+        self.held = False
+        turns = self.turns
+        with turns.mutex:
+            if turns.waiting:  # handed straight to the first in line: still taken
+                turns.waiting.popleft().called.set()
+            else:
+                turns.taken = False
+
+    def around(self, step):
+        """``step`` (the native call) run without the turn."""
+        def stepped(*args, **kwargs):
+            self.give()
+            try:
+                return step(*args, **kwargs)
+            finally:
+                self.take()
+        return stepped
 
 
 def _use_lanes(sim, policy, deterministic: bool, noise) -> bool:
@@ -220,7 +302,7 @@ class _Buffers:
 
 
 def _run(policy, sim, normalize, state, out: dict, H: int, generator, deterministic, noise,
-         stop: threading.Event | None = None) -> np.ndarray:
+         stop: threading.Event | None = None, turn: _Turn | None = None) -> np.ndarray:
     """Roll ``sim`` (started at ``state``) for H steps, writing into the arrays of
     ``out`` (``[H, n, ...]`` views); returns the raw observation after the last step.
 
@@ -236,6 +318,8 @@ def _run(policy, sim, normalize, state, out: dict, H: int, generator, determinis
     qpos, time = out["qpos"], out["time"]
     record_qpos = qpos is not None
     step_fn = sim.step if isinstance(sim, BatchSim) else None  # views: see BatchSim.state
+    if step_fn is not None and turn is not None:
+        step_fn = turn.around(step_fn)
     cost_raw = np.zeros((H, N))
     diverged = np.zeros((H, N), dtype=bool)  # diverged by the end of step h (sticky)
     done = np.zeros((H, N), dtype=bool)  # terminal(x_{h+1})
@@ -327,7 +411,10 @@ def _absorb(task, cost_raw, diverged, done, out) -> np.ndarray:
     fault where the episode is running."""
     H, N = cost_raw.shape
     ends = done & ~diverged  # a termination counts while the physics is good
-    first = np.where(ends.any(0), ends.argmax(0), H)  # the terminal step, or H
+    first = np.full(N, H)  # the terminal step, or H (a lane stopped early may have H = 0)
+    ended = ends.any(0)
+    if ended.any():
+        first[ended] = ends[:, ended].argmax(0)
     running = ~diverged & (np.arange(H)[:, None] <= first[None, :])
     if not np.isfinite(cost_raw[running]).all():
         raise PluginError(f"task {task.name!r}: cost() returned non-finite values")

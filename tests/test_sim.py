@@ -371,6 +371,66 @@ def test_lanes_default_to_the_threads_and_tasks_with_state_use_one():
         BatchSim(task, 8, nthread=2, lanes=9)
 
 
+def test_lanes_take_turns_at_python(monkeypatch):
+    """A lane's Python (task hooks, policy, bookkeeping) runs in one piece: no other
+    lane enters its own while it runs, even where a hook lets go of the GIL, as each
+    torch op does. Without turns the lanes' Python interleaves there."""
+    import threading
+    import time
+
+    from mjrl import rollout
+    from mjrl.normalizer import ObsNormalizer
+    from mjrl.policies import GaussianMLP
+
+    base = registry.make("pendulum-swingup")
+    spans = []  # (thread, start, end) of every observe() call
+
+    class Sleepy(type(base)):
+        name = "sleepy-pendulum"
+        xml = str(Path(inspect.getfile(type(base))).parent / base.xml)
+
+        def observe(self, state):
+            start = time.perf_counter()
+            time.sleep(0.001)  # the GIL is free meanwhile
+            spans.append((threading.get_ident(), start, time.perf_counter()))
+            return super().observe(state)
+
+    def overlapping(spans):
+        return sum(1 for i, (t, s, e) in enumerate(spans) for u, s2, e2 in spans[i + 1:]
+                   if t != u and s < e2 and s2 < e)
+
+    task, found = Sleepy(), {}
+    for turns in (True, False):
+        monkeypatch.setattr(rollout, "_TAKE_TURNS", turns)
+        sim = BatchSim(task, 64, nthread=2, lanes=2)
+        policy, norm = GaussianMLP(task.obs_dim, task.act_dim), ObsNormalizer(task.obs_dim)
+        spans.clear()
+        rollout.sample(policy, sim, norm, np.random.default_rng(0), horizon=30)
+        assert len({t for t, _, _ in spans}) == 2 and len(spans) == 2 * 31
+        found[turns] = overlapping(spans)
+    assert found[True] == 0
+    assert found[False] > 0
+
+
+def test_a_lane_stopped_before_its_first_step_returns_nothing_ran():
+    """Another lane may fail before this one ran a step (while it waited for its
+    turn): it stops with every step masked, and the other lane's error is raised."""
+    import threading
+
+    from mjrl import rollout
+    from mjrl.policies import GaussianMLP
+
+    task = registry.make("pendulum-swingup")
+    sim = BatchSim(task, 3, nthread=1)
+    buf, stop = rollout._Buffers(20, 3, task, True), threading.Event()
+    stop.set()
+    state = sim.reset(np.random.default_rng(0))
+    rollout._run(GaussianMLP(task.obs_dim, task.act_dim), sim, lambda o, out=None: o, state,
+                 buf.view(0, 3), 20, None, True, None, stop)
+    assert not buf.mask.any() and not buf.terminated.any() and not buf.diverged.any()
+    assert sim.step_index == 0
+
+
 @pytest.mark.parametrize("where", ["worker lane", "calling thread's lane"])
 def test_an_error_in_one_lane_stops_the_others(where):
     from mjrl.errors import PluginError

@@ -455,6 +455,18 @@ def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
     return rows
 
 
+def _paired(methods: dict, repeats: int) -> tuple[dict, list[float]]:
+    """Two samplers measured interleaved, then closed: their rates and, per repeat,
+    the first's rate over the second's."""
+    try:
+        rates = interleaved(methods, repeats)
+    finally:
+        for m in methods.values():
+            m.close()
+    first, second = rates.values()
+    return rates, [a / b for a, b in zip(first, second, strict=True)]
+
+
 def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     """Terminating tasks: the sampler holding ended episodes still against simulating
     them to the end of the batch. The untrained policy's episodes end early and at
@@ -472,12 +484,7 @@ def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
             methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds),
                        "simulated on": MjrlSampler(task, n, threads, "rollout", seconds,
                                                    sim_cls=SimulateEnded)}
-            try:
-                rates = interleaved(methods, repeats)
-            finally:
-                for m in methods.values():
-                    m.close()
-            ratio = [a / b for a, b in zip(rates["held"], rates["simulated on"], strict=True)]
+            rates, ratio = _paired(methods, repeats)
             share = methods["held"].env_steps / methods["held"].simulated
             lanes = methods["held"].sim.lanes
             print(f"| {task.name} | {n} | {lanes} | {share:.2f} | {fmt_rate(rates['held'])} | "
@@ -505,12 +512,7 @@ def turns_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
             methods = {"turns": MjrlSampler(task, n, threads, "rollout", seconds),
                        "interleaved": Interleaving(
                            MjrlSampler(task, n, threads, "rollout", seconds))}
-            try:
-                rates = interleaved(methods, repeats)
-            finally:
-                for m in methods.values():
-                    m.close()
-            ratio = [a / b for a, b in zip(rates["turns"], rates["interleaved"], strict=True)]
+            rates, ratio = _paired(methods, repeats)
             lanes = methods["turns"].sim.lanes
             print(f"| {task.name} | {n} | {lanes} | {fmt_rate(rates['turns'])} | "
                   f"{fmt_rate(rates['interleaved'])} | {fmt_ratio(ratio)} |")

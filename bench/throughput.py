@@ -39,6 +39,7 @@ import platform
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import gymnasium
@@ -195,6 +196,22 @@ class _PolicyInTheLoop:
         self.env.close()
 
 
+@contextmanager
+def _mujoco_quiet():
+    """MuJoCo's log off, to the console and to its file, meanwhile (MuJoCo 4)."""
+    log_config = getattr(mujoco, "MjLogConfig", None)
+    if log_config is None:
+        yield
+        return
+    previous, quiet = log_config.get(), log_config.get()
+    quiet.logto_console = quiet.logto_file = False
+    quiet.set()
+    try:
+        yield
+    finally:
+        previous.set()
+
+
 class GymSync(_PolicyInTheLoop):
     """gymnasium SyncVectorEnv, the policy in the loop."""
 
@@ -202,7 +219,12 @@ class GymSync(_PolicyInTheLoop):
         import gymnasium as gym
 
         self.n = n
-        self.env = gym.vector.SyncVectorEnv([lambda: gym.make(gym_id) for _ in range(n)])
+        # gymnasium's half_cheetah.xml uses settotalmass, which MuJoCo 4 deprecates
+        # with a warning per compiled model: shown for the first env only
+        envs = [gym.make(gym_id)]
+        with _mujoco_quiet():
+            envs += [gym.make(gym_id) for _ in range(n - 1)]
+        self.env = gym.vector.SyncVectorEnv([lambda env=env: env for env in envs])
         self.policy = make_policy(task)
         self.obs, _ = self.env.reset(seed=0)
         self._calibrate(seconds)
@@ -497,7 +519,7 @@ def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
 def turns_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     """Lanes taking turns at Python (the default) against interleaving it: the same
     episodes, another schedule. Needs two or more lanes, so threads >= 2 and
-    N >= 64."""
+    N >= 64. half-cheetah at every N of ``ns``, the cart-pole at the first."""
     print(f"\n## lanes: taking turns at Python vs interleaving it, mjrl sampler (rollout "
           f"engine), {threads} threads, {repeats} repeats of ~{seconds:g} s\n")
     if threads < 2:
@@ -506,9 +528,9 @@ def turns_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     print("| task | N | lanes | turns env steps/s | interleaved env steps/s | "
           "turns / interleaved |\n|---|---|---|---|---|---|")
     rows = []
-    for kind in ("half-cheetah", "cartpole"):
+    for kind, kind_ns in (("half-cheetah", ns), ("cartpole", ns[:1])):
         task = bench_task(kind)
-        for n in ns:
+        for n in kind_ns:
             methods = {"turns": MjrlSampler(task, n, threads, "rollout", seconds),
                        "interleaved": Interleaving(
                            MjrlSampler(task, n, threads, "rollout", seconds))}
@@ -672,8 +694,8 @@ def main(argv=None) -> int:
         result["ended"] = ended_table(sorted({32, args.n}), threads, args.repeats,
                                       args.seconds)
     if not args.no_turns:
-        # many short repeats: the gain is a few per cent, the noise of one run ~10%
-        result["turns"] = turns_table(sorted({64, 256, args.n}), threads, 4 * args.repeats,
+        # many short repeats: the gain is a few per cent, the noise of one repeat ~10%
+        result["turns"] = turns_table(sorted({64, 256, args.n}), threads, 10 * args.repeats,
                                       args.seconds / 3)
     if args.memory:
         result["memory"] = memory_probe(256, 1000, threads)

@@ -111,9 +111,9 @@ def test_the_lanes_table_compares_turns_with_interleaving(capsys, monkeypatch):
         return sample(*args, **kwargs)
 
     monkeypatch.setattr(throughput, "sample", recording)
-    out = throughput.turns_table([64], 2, repeats=1, seconds=0.02)
+    out = throughput.turns_table([64, 128], 2, repeats=1, seconds=0.02)
     assert [(r["task"], r["n"], r["lanes"]) for r in out] == [
-        ("half-cheetah", 64, 2), ("inverted-pendulum-bench", 64, 2)]
+        ("half-cheetah", 64, 2), ("half-cheetah", 128, 2), ("inverted-pendulum-bench", 64, 2)]
     for row in out:
         assert len(row["turns/interleaved"]) == 1 and row["turns/interleaved"][0] > 0
     assert True in seen and False in seen and rollout._TAKE_TURNS is True

@@ -212,12 +212,15 @@ def cmd_train(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from mjrl.train import evaluate, load_learner
+    from mjrl.checkpoint import path_of
+    from mjrl.train import MUJOCO_LOG, evaluate, load_learner, mujoco_log
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
     learner = load_learner(args.run)
-    traj = evaluate(learner, args.episodes, seed=args.seed)
+    log = path_of(args.run).parent / MUJOCO_LOG  # beside the run's training log
+    with mujoco_log(log):
+        traj = evaluate(learner, args.episodes, seed=args.seed)
     cost = traj.episode_cost
     print(f"{learner.task.name}: deterministic policy (iteration {learner.iteration}) over "
           f"{args.episodes} episodes: episode cost {float(cost.mean()):.3f} "
@@ -226,6 +229,10 @@ def cmd_eval(args) -> int:
     if score is not None:
         print(f"{learner.task.benchmark} score (episode return): {float(score.mean()):.3f} "
               f"+- {float(score.std()):.3f}")
+    diverged = int(traj.diverged.sum())
+    if diverged:
+        print(f"{diverged} of {args.episodes} episodes diverged (the physics blew up; "
+              f"MuJoCo's warnings are in {log}): each counts its cost up to that step")
     return 0
 
 

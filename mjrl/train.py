@@ -411,11 +411,11 @@ MUJOCO_LOG = "mujoco.log"
 
 
 @contextmanager
-def _mujoco_log(path: Path) -> Iterator[None]:
+def mujoco_log(path: Path) -> Iterator[None]:
     """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
     an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
-    directory while training, instead of MUJOCO_LOG.TXT in the working directory;
-    the previous log settings come back afterwards. MuJoCo < 4 has no such setting
+    directory while training or evaluating, instead of MUJOCO_LOG.TXT in the working
+    directory; the previous log settings come back afterwards. MuJoCo < 4 has no such setting
     and keeps its own file."""
     log_config = getattr(mujoco, "MjLogConfig", None)
     if log_config is None:
@@ -549,7 +549,7 @@ class Trainer:
         torch.set_num_threads(1)  # the simulator's threads own the cores
         reason = "failed"
         self._t_start = time.perf_counter()
-        with self._signals(), _mujoco_log(self.run_dir / MUJOCO_LOG):
+        with self._signals(), mujoco_log(self.run_dir / MUJOCO_LOG):
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             if cfg.max_env_steps:  # a step budget: the bar counts env steps
                 bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,

@@ -390,6 +390,28 @@ def test_divergence_is_flagged_counted_and_training_goes_on(tmp_path, capsys, mo
     assert all(torch.isfinite(p).all() for p in result.learner.policy.parameters())
 
 
+def test_eval_reports_diverged_episodes_and_logs_mujoco_beside_the_run(tmp_path, capsys,
+                                                                      monkeypatch,
+                                                                      mujoco_own_log):
+    monkeypatch.chdir(tmp_path)
+    train(tiny(task=DivergingPendulum.name, iterations=1), tmp_path / "run")
+    log, cwd_log = tmp_path / "run" / "mujoco.log", tmp_path / "MUJOCO_LOG.TXT"
+    before = log.read_text().count("Nan, Inf or huge value")
+    cwd_before = cwd_log.read_text().count("Nan, Inf") if cwd_log.exists() else 0
+    capsys.readouterr()
+    assert cli.main(["eval", str(tmp_path / "run"), "--episodes", "8"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    # the evaluation's starts (seed 12345) have theta > 0 in some of the 8 episodes
+    starts = DivergingPendulum().initial_batch(np.random.default_rng(12345), 8)
+    k = int((starts.qvel > 1e11).sum())
+    assert 0 < k < 8
+    assert out[-1] == (f"{k} of 8 episodes diverged (the physics blew up; MuJoCo's "
+                       f"warnings are in {log}): each counts its cost up to that step")
+    assert log.read_text().count("Nan, Inf or huge value") > before
+    # in the working directory at most the plugin check of loading the task, once
+    assert (cwd_log.read_text().count("Nan, Inf") if cwd_log.exists() else 0) <= cwd_before + 1
+
+
 def test_postfix_shows_divergence_and_skips():
     m = {"env_steps": 10, "cost_mean": 1.0, "diverged": 3, "skipped_update": True}
     assert "diverged 3" in _postfix([m]) and "update skipped" in _postfix([m])

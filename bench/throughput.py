@@ -39,7 +39,6 @@ import platform
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import gymnasium
@@ -55,6 +54,7 @@ from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
 from mjrl.sim import BatchSim, available_cores
 from mjrl.task import State, Task
+from mjrl.train import mujoco_log
 
 GYM_ASSETS = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets"
 TARGETS = {"gymnasium": 3.5, "envpool": 1.15, "limit": 0.85}  # half-cheetah, N >= 64
@@ -196,22 +196,6 @@ class _PolicyInTheLoop:
         self.env.close()
 
 
-@contextmanager
-def _mujoco_quiet():
-    """MuJoCo's log off, to the console and to its file, meanwhile (MuJoCo 4)."""
-    log_config = getattr(mujoco, "MjLogConfig", None)
-    if log_config is None:
-        yield
-        return
-    previous, quiet = log_config.get(), log_config.get()
-    quiet.logto_console = quiet.logto_file = False
-    quiet.set()
-    try:
-        yield
-    finally:
-        previous.set()
-
-
 class GymSync(_PolicyInTheLoop):
     """gymnasium SyncVectorEnv, the policy in the loop."""
 
@@ -222,7 +206,7 @@ class GymSync(_PolicyInTheLoop):
         # gymnasium's half_cheetah.xml uses settotalmass, which MuJoCo 4 deprecates
         # with a warning per compiled model: shown for the first env only
         envs = [gym.make(gym_id)]
-        with _mujoco_quiet():
+        with mujoco_log(None):
             envs += [gym.make(gym_id) for _ in range(n - 1)]
         self.env = gym.vector.SyncVectorEnv([lambda env=env: env for env in envs])
         self.policy = make_policy(task)

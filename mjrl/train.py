@@ -411,19 +411,22 @@ MUJOCO_LOG = "mujoco.log"
 
 
 @contextmanager
-def mujoco_log(path: Path) -> Iterator[None]:
+def mujoco_log(path: Path | None) -> Iterator[None]:
     """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
     an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
     directory while training or evaluating, instead of MUJOCO_LOG.TXT in the working
-    directory; the previous log settings come back afterwards. MuJoCo < 4 has no such setting
-    and keeps its own file."""
+    directory; ``None`` turns it off, to the console too. The previous log settings
+    come back afterwards. MuJoCo < 4 has no such setting and keeps its own file."""
     log_config = getattr(mujoco, "MjLogConfig", None)
     if log_config is None:
         yield
         return
     previous = log_config.get()
     current = log_config.get()
-    current.logfile = str(path)
+    if path is None:
+        current.logto_console = current.logto_file = False
+    else:
+        current.logfile = str(path)
     current.set()
     try:
         yield

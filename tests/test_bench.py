@@ -119,3 +119,19 @@ def test_the_lanes_table_compares_turns_with_interleaving(capsys, monkeypatch):
     assert True in seen and False in seen and rollout._TAKE_TURNS is True
     assert "turns / interleaved" in capsys.readouterr().out
     assert throughput.turns_table([64], 1, repeats=1, seconds=0.02) == []
+
+
+def test_gymnasiums_half_cheetah_warns_once_per_vector_env(capfd, tmp_path, monkeypatch,
+                                                           mujoco_own_log):
+    """gymnasium's half_cheetah.xml has settotalmass, which MuJoCo 4 warns about for
+    every compiled model: the benchmark shows it for its first env only."""
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's log file of that one warning
+    before = mujoco.MjLogConfig.get()
+    env = throughput.GymSync(throughput.bench_task("half-cheetah"), "HalfCheetah-v5", 3, 0.01)
+    env.close()
+    out = capfd.readouterr()
+    assert (out.out + out.err).count("settotalmass") == 1
+    after = mujoco.MjLogConfig.get()  # the log settings are restored
+    assert (after.logto_console, after.logto_file) == (before.logto_console, before.logto_file)

@@ -91,6 +91,9 @@ class TrainConfig:
     baseline_lr: float = _f(1e-3, "value baseline learning rate (Adam)")
     baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
     threads: int = _f(0, "simulator threads; 0 = the cores available")
+    update_threads: int = _f(1, "torch threads for the policy and baseline update; 1 keeps "
+                             "the results the same on any machine, more (0 = the cores "
+                             "available) updates faster but rounds differently")
     backend: str = _f("local", "where episodes are sampled: local (this process) or ray "
                       "(Ray actors; needs mjrl[ray])", choices=("local", "ray"))
     address: str = _f("", "Ray cluster address for --backend ray (ray start --head prints "
@@ -154,6 +157,7 @@ class TrainConfig:
         need(not (self.optimizer == "npg" and self.max_grad_norm > 0), "max_grad_norm",
              "npg bounds its step by npg_delta; set max_grad_norm = 0 with --optimizer npg")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
+        need(self.update_threads >= 0, "update_threads", "it must be 0 (all cores) or positive")
         need(self.workers >= 0, "workers", "it must be 0 (one per CPU) or positive")
         need(not self.address or self.backend == "ray", "address",
              "a Ray address needs --backend ray")

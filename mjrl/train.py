@@ -411,6 +411,14 @@ MUJOCO_LOG = "mujoco.log"
 
 
 @contextmanager
+def _restored_torch_threads(count: int) -> Iterator[None]:
+    try:
+        yield
+    finally:
+        torch.set_num_threads(count)
+
+
+@contextmanager
 def mujoco_log(path: Path | None) -> Iterator[None]:
     """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
     an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
@@ -549,10 +557,14 @@ class Trainer:
     def run(self) -> TrainResult:
         cfg, learner = self.config, self.learner
         threads = cfg.threads or available_cores()
-        torch.set_num_threads(1)  # the simulator's threads own the cores
+        # the update's torch threads (sampling runs torch on one thread meanwhile, so
+        # the simulator's threads own the cores); one thread rounds the same anywhere
+        torch_threads = torch.get_num_threads()
+        torch.set_num_threads(cfg.update_threads or available_cores())
         reason = "failed"
         self._t_start = time.perf_counter()
-        with self._signals(), mujoco_log(self.run_dir / MUJOCO_LOG):
+        with self._signals(), mujoco_log(self.run_dir / MUJOCO_LOG), \
+                _restored_torch_threads(torch_threads):
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             if cfg.max_env_steps:  # a step budget: the bar counts env steps
                 bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,

@@ -52,3 +52,39 @@ def test_same_seed_same_numbers(tmp_path):
     assert [m["cost_mean"] for m in a.metrics] == [m["cost_mean"] for m in b.metrics]
     for x, y in zip(a.learner.policy.parameters(), b.learner.policy.parameters(), strict=True):
         assert torch.equal(x, y)
+
+
+def test_updates_use_update_threads_sampling_one_and_the_count_comes_back(tmp_path,
+                                                                           monkeypatch):
+    """The policy update runs on ``update_threads`` torch threads (1 by default, the
+    same rounding on any machine), sampling on one, and train() leaves torch's thread
+    count as it found it."""
+    import importlib
+
+    from mjrl import rollout
+
+    train_module = importlib.import_module("mjrl.train")  # mjrl.train is also the function
+
+    seen = {"update": set(), "sample": set()}
+    update, run = train_module.update, rollout._run
+
+    def recorded_update(*args, **kwargs):
+        seen["update"].add(torch.get_num_threads())
+        return update(*args, **kwargs)
+
+    def recorded_run(*args, **kwargs):
+        seen["sample"].add(torch.get_num_threads())
+        return run(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "update", recorded_update)
+    monkeypatch.setattr(rollout, "_run", recorded_run)
+    before = torch.get_num_threads()
+    for threads in (1, 2):
+        seen["update"].clear()
+        cfg = TrainConfig(task="pendulum-swingup", iterations=2, batch_episodes=4, horizon=20,
+                          threads=1, eval_episodes=1, record_episodes=0,
+                          update_threads=threads)
+        train(cfg, tmp_path / f"run{threads}", progress=False)
+        assert seen["update"] == {threads}
+        assert torch.get_num_threads() == before
+    assert seen["sample"] == {1}

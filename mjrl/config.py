@@ -92,8 +92,8 @@ class TrainConfig:
     baseline_epochs: int = _f(5, "regression epochs fitting the baseline each iteration")
     threads: int = _f(0, "simulator threads; 0 = the cores available")
     update_threads: int = _f(1, "torch threads for the policy and baseline update; 1 keeps "
-                             "the results the same on any machine, more (0 = the cores "
-                             "available) updates faster but rounds differently")
+                             "the results independent of the number of cores, more (0 = "
+                             "the cores available) updates faster but rounds differently")
     backend: str = _f("local", "where episodes are sampled: local (this process) or ray "
                       "(Ray actors; needs mjrl[ray])", choices=("local", "ray"))
     address: str = _f("", "Ray cluster address for --backend ray (ray start --head prints "

@@ -411,11 +411,14 @@ MUJOCO_LOG = "mujoco.log"
 
 
 @contextmanager
-def _restored_torch_threads(count: int) -> Iterator[None]:
+def _torch_threads(count: int) -> Iterator[None]:
+    """torch's intra-op thread count set to ``count`` meanwhile, then as it was."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(count)
     try:
         yield
     finally:
-        torch.set_num_threads(count)
+        torch.set_num_threads(previous)
 
 
 @contextmanager
@@ -557,14 +560,12 @@ class Trainer:
     def run(self) -> TrainResult:
         cfg, learner = self.config, self.learner
         threads = cfg.threads or available_cores()
-        # the update's torch threads (sampling runs torch on one thread meanwhile, so
-        # the simulator's threads own the cores); one thread rounds the same anywhere
-        torch_threads = torch.get_num_threads()
-        torch.set_num_threads(cfg.update_threads or available_cores())
         reason = "failed"
         self._t_start = time.perf_counter()
+        # torch threads of the updates (sampling runs torch on one thread meanwhile, so
+        # the simulator's threads own the cores); one rounds alike for any core count
         with self._signals(), mujoco_log(self.run_dir / MUJOCO_LOG), \
-                _restored_torch_threads(torch_threads):
+                _torch_threads(cfg.update_threads or available_cores()):
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             if cfg.max_env_steps:  # a step budget: the bar counts env steps
                 bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,

@@ -314,12 +314,12 @@ def main(argv: list[str] | None = None) -> dict:
             old = carried.get((task, seed))
             # a finished run is reused only if this command would train exactly that run
             want = json.loads(json.dumps(run_config(task, budget, seed, args, record).__dict__))
-            if old is not None and _same_run(old["config"], want) \
-                    and old.get("software") == here:
+            same = old is not None and _same_run(old["config"], want)
+            if same and old.get("software") == here:
                 r, reused = old, reused + 1
                 how = f"carried over from {saved_path}"
             else:
-                if old is not None and _same_run(old["config"], want):
+                if same:
                     print(f"{task} seed {seed}: retrained, saved with "
                           f"{_software_text(old.get('software'))}, this machine has "
                           f"{_software_text(here)}", flush=True)

@@ -12,7 +12,9 @@ from __future__ import annotations
 import inspect
 import threading
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import wait
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,14 +108,20 @@ def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
             given, ``generator`` is not used. `mjrl.samplers.sample_seeded`
             passes both, drawn per episode (`mjrl.seeding`).
     """
-    torch_threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    with torch_threads(1), torch.no_grad():
+        return _sample(policy, sim, normalizer, rng, generator, deterministic,
+                       horizon, record_qpos, start, noise)
+
+
+@contextmanager
+def torch_threads(count: int) -> Iterator[None]:
+    """torch's intra-op thread count set to ``count`` meanwhile, then as it was."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(count)
     try:
-        with torch.no_grad():
-            return _sample(policy, sim, normalizer, rng, generator, deterministic,
-                           horizon, record_qpos, start, noise)
+        yield
     finally:
-        torch.set_num_threads(torch_threads)
+        torch.set_num_threads(previous)
 
 
 def _sample(policy, sim, normalizer, rng, generator, deterministic, horizon, record_qpos,

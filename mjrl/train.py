@@ -67,7 +67,7 @@ from mjrl.reinforce import (
     step_size_factor,
     update,
 )
-from mjrl.rollout import sample
+from mjrl.rollout import sample, torch_threads
 from mjrl.samplers import make_sampler
 from mjrl.seeding import EpisodeSeeds
 from mjrl.sim import available_cores
@@ -411,17 +411,6 @@ MUJOCO_LOG = "mujoco.log"
 
 
 @contextmanager
-def _torch_threads(count: int) -> Iterator[None]:
-    """torch's intra-op thread count set to ``count`` meanwhile, then as it was."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(count)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
-
-
-@contextmanager
 def mujoco_log(path: Path | None) -> Iterator[None]:
     """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
     an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
@@ -565,7 +554,7 @@ class Trainer:
         # torch threads of the updates (sampling runs torch on one thread meanwhile, so
         # the simulator's threads own the cores); one rounds alike for any core count
         with self._signals(), mujoco_log(self.run_dir / MUJOCO_LOG), \
-                _torch_threads(cfg.update_threads or available_cores()):
+                torch_threads(cfg.update_threads or available_cores()):
             sim = make_sampler(cfg, learner.task, learner.policy, learner.normalizer, threads)
             if cfg.max_env_steps:  # a step budget: the bar counts env steps
                 bar = _progress(cfg.max_env_steps, self.progress, initial=self.env_steps,

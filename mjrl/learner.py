@@ -25,6 +25,7 @@ the join.
 
 from __future__ import annotations
 
+import copy
 import time
 import tomllib
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -152,6 +153,25 @@ class Learner:
                 f"checkpoint does not fit the model it describes ({what[:200]}); it is damaged "
                 "or from an incompatible mjrl: retrain, or resume from an intact copy"
             ) from None
+
+
+@dataclass
+class PolicySnapshot:
+    """A copy of what acting needs (task, policy, normalizer, horizon) at one
+    iteration: evaluation episodes and recordings run from it beside training."""
+
+    task: object
+    policy: GaussianPolicy
+    normalizer: ObsNormalizer
+    horizon: int
+    iteration: int
+
+
+def snapshot(learner: Learner) -> PolicySnapshot:
+    """The learner's policy and normalizer as they are now, copied."""
+    return PolicySnapshot(learner.task, copy.deepcopy(learner.policy),
+                          copy.deepcopy(learner.normalizer), learner.horizon,
+                          learner.iteration)
 
 
 def build(config: TrainConfig) -> Learner:
@@ -317,9 +337,12 @@ def iteration_step(learner: Learner, sampler, env_steps: int = 0) -> dict:
 
 
 @torch.no_grad()
-def evaluate(learner: Learner, episodes: int, seed: int = 12345, deterministic: bool = True,
-             threads: int | None = None):
-    """Run the (deterministic) policy for ``episodes``; returns the trajectories."""
+def evaluate(learner: Learner | PolicySnapshot, episodes: int, seed: int = 12345,
+             deterministic: bool = True, threads: int | None = None):
+    """Run the (deterministic) policy for ``episodes``; returns the trajectories.
+
+    Its episodes draw from their own generators and simulator, so evaluating
+    (from a `snapshot`, on another thread too) changes nothing in the run."""
     sim = make_sim(learner.task, episodes, nthread=threads)
     try:
         return sample(learner.policy, sim, learner.normalizer, np.random.default_rng(seed),

@@ -35,9 +35,12 @@ import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import torch
 
 from mjrl import checkpoint
 from mjrl.config import TrainConfig
@@ -48,7 +51,7 @@ from mjrl.errors import (
     TrainingError,
     TrainingInterrupted,
 )
-from mjrl.learner import Learner, build, config_of, evaluate, iteration_step
+from mjrl.learner import Learner, build, config_of, evaluate, iteration_step, snapshot
 from mjrl.rollout import torch_threads
 from mjrl.rundir import (
     MUJOCO_LOG,
@@ -96,6 +99,15 @@ class RecorderCallback(Callback):
     policy every ``record_every`` iterations, the final policy always, and a
     flush on any exit (so an interrupted run leaves a valid file).
 
+    A recording due during the run (its evaluation episodes and the rewrite of
+    the file) runs on a thread of its own beside training, from a copy of the
+    policy and normalizer (`mjrl.learner.snapshot`), so it takes nothing from
+    the iteration's wall-clock; its episodes draw from their own generators,
+    so nothing in the run changes. The recorder's work stays in order (one
+    thread), an error in it is raised at the next iteration, and the final
+    recording waits for it. A task whose hooks keep state (``thread_safe =
+    False``) records in line.
+
     The recording is rewritten from memory; a resumed run starts it again from
     the run's metrics (episodes recorded before the interruption are not kept).
     """
@@ -110,16 +122,42 @@ class RecorderCallback(Callback):
                                     threads=cfg.threads or available_cores())
         if self.recorder.enabled:
             self.recorder.recording.metrics.extend(dict(m) for m in history)
+        self.beside = bool(getattr(learner.task, "thread_safe", True))
+        self._worker: ThreadPoolExecutor | None = None
+        self._pending: Future | None = None
+
+    def _written(self, fn, *args) -> None:
+        with writing(self.path):
+            fn(*args)
+
+    def _join(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
 
     def on_iteration(self, trainer: Trainer, metrics: dict) -> None:
-        with writing(self.path):
-            self.recorder.on_iteration(metrics)
+        self._join()
+        if not (self.beside and self.recorder.due(metrics)):
+            self._written(self.recorder.on_iteration, metrics)
+            return
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="mjrl-record",
+                                              initializer=torch.set_num_threads,
+                                              initargs=(1,))
+        self._pending = self._worker.submit(self._written, self.recorder.on_iteration,
+                                            dict(metrics), snapshot(trainer.learner))
 
     def on_exit(self, trainer: Trainer, reason: str) -> None:
-        with writing(self.path):
-            if reason == "finished":
-                self.recorder.record_policy(trainer.learner)  # the final policy, always
-            self.recorder.close()
+        try:
+            self._join()  # an error of a recording beside training surfaces here
+        finally:
+            if self._worker is not None:
+                self._worker.shutdown(wait=True)
+                self._worker = None
+            with writing(self.path):
+                if reason == "finished":
+                    self.recorder.record_policy(trainer.learner)  # the final policy, always
+                self.recorder.close()
 
 
 # --- the loop -----------------------------------------------------------------------

@@ -158,3 +158,32 @@ def test_an_error_in_the_fit_beside_sampling_stops_the_run(tmp_path, monkeypatch
         train(tiny(iterations=5, batch_episodes=4, horizon=20), tmp_path / "run",
               progress=False)
     assert len(calls) == 2  # raised at the next join: before iteration 3's prediction
+
+
+def test_recordings_beside_training_change_nothing(tmp_path, monkeypatch):
+    import threading
+
+    import mjrl.learner
+    from mjrl.viz import readback
+
+    where = []
+    real = mjrl.learner.evaluate
+
+    def evaluate(learner, *args, **kw):
+        where.append(threading.current_thread().name)
+        return real(learner, *args, **kw)
+
+    monkeypatch.setattr("mjrl.viz.recorder.evaluate", evaluate)
+    cfg = tiny(iterations=4, batch_episodes=4, horizon=20, eval_episodes=1)
+    plain = train(cfg, tmp_path / "plain", progress=False)
+    recorded = train(tiny(iterations=4, batch_episodes=4, horizon=20, eval_episodes=1,
+                          record_every=1, record_episodes=2), tmp_path / "rec", progress=False)
+    assert [m["cost_mean"] for m in recorded.metrics] == [m["cost_mean"] for m in plain.metrics]
+    for a, b in zip(plain.learner.policy.parameters(), recorded.learner.policy.parameters(),
+                    strict=True):
+        assert torch.equal(a, b)
+    # iterations 1-4 beside training, then the final policy (iteration 4, already recorded)
+    assert where[:4] == ["mjrl-record_0"] * 4
+    entities = readback.entity_paths(tmp_path / "rec" / "episodes.rrd")
+    assert sorted(e for e in entities if e.count("/") == 3 and e.startswith("/episodes/")) \
+        == [f"/episodes/iter{i}/ep{e}" for i in (1, 2, 3, 4) for e in (0, 1)]

@@ -133,15 +133,19 @@ class RunRecorder:
     def path(self) -> Path:
         return self.recording.path
 
-    def on_iteration(self, metrics: dict) -> None:
-        """Store one iteration's metrics row; record the policy if this iteration is due."""
+    def due(self, metrics: dict) -> bool:
+        """Whether the iteration of ``metrics`` records the policy."""
+        return self.enabled and bool(self.every) and int(metrics["iteration"]) % self.every == 0
+
+    def on_iteration(self, metrics: dict, learner=None) -> None:
+        """Store one iteration's metrics row; record the policy (``learner``'s, default
+        the recorder's learner) if this iteration is due."""
         if not self.enabled:
             return
         self.recording.metrics.append(dict(metrics))
         self._dirty = True
-        it = int(metrics["iteration"])
-        if self.every and it % self.every == 0:
-            self.record_policy(self.learner, it)
+        if self.due(metrics):
+            self.record_policy(learner or self.learner, int(metrics["iteration"]))
 
     def record_policy(self, learner=None, iteration: int | None = None) -> None:
         """Record ``episodes`` deterministic episodes of the current policy and write the file.

@@ -159,9 +159,17 @@ class MLPBaseline(Baseline):
 
     @torch.no_grad()
     def predict(self, traj) -> torch.Tensor:
-        """Baseline values ``[H, N]`` for observations ``[H, N, obs_dim]``."""
-        out = self.net(self.features(traj.obs)).squeeze(-1)
-        return out * self.target_std + self.target_mean
+        """Baseline values ``[H, N]`` for observations ``[H, N, obs_dim]``; 0 at masked
+        steps when the batch has any (only its unmasked steps are evaluated)."""
+        running = traj.mask > 0
+        if bool(running.all()):
+            out = self.net(self.features(traj.obs)).squeeze(-1)
+            return out * self.target_std + self.target_mean
+        H = running.shape[0]
+        steps = torch.arange(H).view(H, *[1] * (running.dim() - 1)).expand(running.shape)
+        values = torch.zeros(running.shape, dtype=traj.obs.dtype)
+        values[running] = self.predict_rows(traj.obs[running], steps[running], H)
+        return values
 
     @torch.no_grad()
     def predict_rows(self, obs, steps, rows):
@@ -173,7 +181,9 @@ class MLPBaseline(Baseline):
         """Regress on ``targets`` ``[H, N]`` at unmasked steps; returns the final MSE."""
         targets = self.targets(traj) if targets is None else targets
         m = traj.mask.bool()
-        x = self.features(traj.obs)[m]
+        H = m.shape[0]
+        t = (torch.arange(H, dtype=traj.obs.dtype) / H).view(H, *([1] * (m.dim() - 1)))
+        x = torch.cat([traj.obs[m], t.expand(m.shape)[m].unsqueeze(-1)], -1)  # features, rows m
         y = targets[m]
         if len(y) == 0:
             return float("nan")

@@ -32,15 +32,17 @@ from mjrl.normalizer import ObsNormalizer
 from mjrl.rollout import _checked, _normalizer_fn, _observe, sample_seeded, torch_threads
 from mjrl.seeding import EpisodeSeeds, SlotSeeds
 from mjrl.sim import BatchSim
-from mjrl.trajectories import Trajectories, concat
+from mjrl.trajectories import Trajectories
 
 
 def sample_share(policy, sim, normalizer: ObsNormalizer, seeds: EpisodeSeeds | SlotSeeds,
                  horizon: int) -> Trajectories:
     """Sample a share of an iteration: whole episodes (`EpisodeSeeds`,
-    `mjrl.rollout.sample_seeded`) or slots kept busy (`SlotSeeds`, `sample_slots`)."""
-    if isinstance(seeds, SlotSeeds):
-        return sample_slots(policy, sim, normalizer, seeds, horizon)
+    `mjrl.rollout.sample_seeded`) or slots kept busy (`SlotSeeds`, `sample_slots`,
+    without ``qpos``: a batch of short episodes packed ``[H + 1, N_episodes, nq]`` in
+    float64 would be the largest array of the batch, and only recordings read it)."""
+    if isinstance(seeds, SlotSeeds):  # training batches: no recorded positions
+        return sample_slots(policy, sim, normalizer, seeds, horizon, record_qpos=False)
     return sample_seeded(policy, sim, normalizer, seeds, horizon)
 
 
@@ -53,16 +55,15 @@ def sample_slots(policy, sim: BatchSim, normalizer: ObsNormalizer, seeds: SlotSe
     with torch_threads(1), torch.no_grad():
         normalize = _normalizer_fn(normalizer)
         if sim.lanes <= 1:
-            return _run(policy, sim, normalize, seeds, horizon, record_qpos).pack(
-                sim.task, horizon, normalize)
+            streams = [_run(policy, sim, normalize, seeds, horizon, record_qpos)]
+        else:
+            def run(lo, hi, lane, stop, turn):
+                with torch_threads(1), torch.no_grad():  # per thread
+                    return _run(policy, lane, normalize, seeds.sub(lo, hi), horizon,
+                                record_qpos, stop, turn)
 
-        def run(lo, hi, lane, stop, turn):
-            with torch_threads(1), torch.no_grad():  # per thread
-                stream = _run(policy, lane, normalize, seeds.sub(lo, hi), horizon,
-                              record_qpos, stop, turn)
-                return None if stream is None else stream.pack(sim.task, horizon, normalize)
-
-        return concat(run_lanes(sim, run))
+            streams = run_lanes(sim, run)
+        return _pack(streams, sim.task, horizon, normalize)
 
 
 @dataclass
@@ -108,53 +109,58 @@ class _Streams:
     time: np.ndarray
     episodes: _Episodes
 
-    def pack(self, task, H: int, normalize) -> Trajectories:
-        """Episode-major ``[H, N_episodes]`` arrays, columns in (slot, k) order."""
-        ep = self.episodes
-        n = self.raw_obs.shape[1]
+
+def _pack(streams: list[_Streams], task, H: int, normalize) -> Trajectories:
+    """The episodes of the blocks' streams (in slot order), episode-major ``[H, N]``,
+    columns in (slot, k) order, written once into the batch's arrays."""
+    N = sum(len(st.episodes.slot) for st in streams)
+    raw_obs = np.zeros((H, N, task.obs_dim), np.float32)
+    obs = np.zeros((H, N, task.obs_dim), np.float32)
+    act = np.zeros((H, N, task.act_dim), np.float32)
+    mask = np.zeros((H, N), np.float32)
+    cost = np.zeros((H, N), np.float32)
+    time = np.zeros((H + 1, N))
+    record_qpos = streams[0].qpos is not None
+    qpos = np.zeros((H + 1, N, task.model.nq)) if record_qpos else None
+    final = np.zeros((N, task.obs_dim))
+    flags = {k: np.zeros(N, dtype=bool) for k in ("terminated", "diverged", "cut")}
+    slot = np.zeros(N, dtype=np.int64)
+    first = 0
+    for st in streams:
+        ep = st.episodes
+        n = st.raw_obs.shape[1]
         order = np.lexsort((np.asarray(ep.k), np.asarray(ep.slot)))
         counts = np.bincount(np.asarray(ep.slot, dtype=np.intp), minlength=n)
-        offset = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        N = len(order)
-        tt, ss = np.nonzero(self.running)
-        rows = self.step[tt, ss]
-        cols = offset[ss] + self.episode[tt, ss]
-        cost = self.cost[tt, ss]
-        if not np.isfinite(cost).all():
+        offset = first + np.concatenate([[0], np.cumsum(counts)[:-1]])
+        cols_here = slice(first, first + len(order))
+        tt, ss = np.nonzero(st.running)
+        rows = st.step[tt, ss]
+        cols = offset[ss] + st.episode[tt, ss]
+        c = st.cost[tt, ss]
+        if not np.isfinite(c).all():
             raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
-
-        def packed(stream, shape, dtype):
-            out = np.zeros(shape, dtype=dtype)
-            out[rows, cols] = stream[tt, ss]
-            return out
-
-        raw_obs = packed(self.raw_obs, (H, N, task.obs_dim), np.float32)
-        obs = packed(self.obs, (H, N, task.obs_dim), np.float32)
-        act = packed(self.act, (H, N, task.act_dim), np.float32)
-        mask = np.zeros((H, N), np.float32)
+        cost[rows, cols] = c
         mask[rows, cols] = 1.0
-        cost_packed = np.zeros((H, N), np.float32)
-        cost_packed[rows, cols] = cost
+        raw_obs[rows, cols] = st.raw_obs[tt, ss]
+        obs[rows, cols] = st.obs[tt, ss]
+        act[rows, cols] = st.act[tt, ss]
         # rows from an episode's length on repeat the state after its last running step
-        end_time = np.asarray(ep.end_time)[order]
-        time = np.broadcast_to(end_time, (H + 1, N)).copy()
-        time[rows, cols] = self.time[tt, ss]
-        qpos = None
-        if self.qpos is not None:
-            end_qpos = np.stack([ep.end_qpos[i] for i in order])
-            qpos = np.broadcast_to(end_qpos, (H + 1, N, end_qpos.shape[-1])).copy()
-            qpos[rows, cols] = self.qpos[tt, ss]
-        final = np.stack([ep.final_obs[i] for i in order]).astype(np.float64)
-        slot = self.seeds.start + np.asarray(ep.slot)[order]
-        flags = {k: torch.from_numpy(np.asarray(getattr(ep, k), dtype=bool)[order])
-                 for k in ("terminated", "diverged", "cut")}
-        return Trajectories(
-            obs=torch.from_numpy(obs), raw_obs=torch.from_numpy(raw_obs),
-            act=torch.from_numpy(act), cost=torch.from_numpy(cost_packed),
-            mask=torch.from_numpy(mask), terminated=flags["terminated"],
-            diverged=flags["diverged"], final_obs=torch.from_numpy(normalize(final)),
-            qpos=qpos, time=time, cut=flags["cut"],
-            slot=torch.from_numpy(slot.astype(np.int64)))
+        time[:, cols_here] = np.asarray(ep.end_time)[order]
+        time[rows, cols] = st.time[tt, ss]
+        if record_qpos:
+            qpos[:, cols_here] = np.stack([ep.end_qpos[i] for i in order])
+            qpos[rows, cols] = st.qpos[tt, ss]
+        final[cols_here] = np.stack([ep.final_obs[i] for i in order])
+        for k, v in flags.items():
+            v[cols_here] = np.asarray(getattr(ep, k), dtype=bool)[order]
+        slot[cols_here] = st.seeds.start + np.asarray(ep.slot)[order]
+        first += len(order)
+    return Trajectories(
+        obs=torch.from_numpy(obs), raw_obs=torch.from_numpy(raw_obs),
+        act=torch.from_numpy(act), cost=torch.from_numpy(cost),
+        mask=torch.from_numpy(mask), terminated=torch.from_numpy(flags["terminated"]),
+        diverged=torch.from_numpy(flags["diverged"]), final_obs=torch.from_numpy(normalize(final)),
+        qpos=qpos, time=time, cut=torch.from_numpy(flags["cut"]), slot=torch.from_numpy(slot))
 
 
 def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,

@@ -15,6 +15,16 @@ step = one control step, all frame-skip substeps included):
    workload (the episodes mjrl just sampled, replayed open loop); and, for
    comparison, on one long random-action episode.
 
+For a task that terminates (the cart-pole, ant, humanoid) mjrl keeps every slot
+busy, as ``mjrl train`` does by default (`mjrl.slots`: an ended episode is
+replaced at the next step), since gymnasium and EnvPool reset theirs too; its
+physics limit is then the long random-action episode's.
+
+With one competing busy process (``--no-competitor`` skips it): half-cheetah,
+mjrl (lanes on thread pools), the former lanes pinned to one thread each and
+EnvPool, measured quiet and then beside a ``python -c 'while True: pass'``
+process that the benchmark starts and ends by its PID.
+
 Timings on a shared machine are noisy, so every repeat runs all methods back to
 back (in a rotating order) and the ratios are taken within a repeat; the table
 shows the median and the [min, max] over repeats.
@@ -62,13 +72,16 @@ import torch
 from mujoco import rollout as mj_rollout
 
 import mjrl.lanes
+import mjrl.sim
 from mjrl import registry
 from mjrl.errors import user_error_exit
 from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP
 from mjrl.rollout import sample
 from mjrl.rundir import mujoco_log
+from mjrl.seeding import SlotSeeds
 from mjrl.sim import BatchSim, available_cores, make_sim
+from mjrl.slots import sample_slots
 from mjrl.task import State, Task
 
 GYM_ASSETS = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets"
@@ -152,9 +165,30 @@ class Interleaving:
         self.sampler.close()
 
 
+class PinnedLanes(BatchSim):
+    """A BatchSim whose lanes each step on one thread of their own (the design before
+    lanes got thread pools of the parent's size), for the competitor table."""
+
+    def lane_sims(self):
+        if self._lane_sims is None:
+            edges = mjrl.sim.lane_edges(self.n, self.lanes)
+            self._lane_sims = [(lo, hi, BatchSim(self.task, hi - lo, nthread=1,
+                                                 engine=self.engine, lanes=1))
+                               for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        return self._lane_sims
+
+
 class MjrlSampler:
-    def __init__(self, task, n, threads, engine="rollout", seconds=1.0, sim_cls=BatchSim):
+    """mjrl's sampler as training runs it: whole episodes, or (``sampling="slots"``,
+    the default of training for a task that terminates) every slot kept busy, an
+    ended episode replaced at once, as EnvPool and gymnasium auto-reset."""
+
+    def __init__(self, task, n, threads, engine="rollout", seconds=1.0, sim_cls=BatchSim,
+                 sampling="auto"):
         self.task, self.n = task, n
+        if sampling == "auto":
+            sampling = "slots" if task.terminates else "episodes"
+        self.sampling = sampling
         self.sim = sim_cls(task, n, nthread=threads, engine=engine)
         self.policy = make_policy(task)
         self.norm = ObsNormalizer(task.obs_dim)
@@ -168,8 +202,12 @@ class MjrlSampler:
     def run(self, warmup=False) -> float:
         self.seed += 1
         t = time.perf_counter()
-        traj = sample(self.policy, self.sim, self.norm, np.random.default_rng(self.seed),
-                      self.gen, horizon=self.horizon)
+        if self.sampling == "slots":
+            traj = sample_slots(self.policy, self.sim, self.norm,
+                                SlotSeeds(0, self.seed, 0, self.n), self.horizon)
+        else:
+            traj = sample(self.policy, self.sim, self.norm, np.random.default_rng(self.seed),
+                          self.gen, horizon=self.horizon)
         dt = time.perf_counter() - t
         self.diverged = int(traj.diverged.sum())
         self.last = (self.seed, traj.act.numpy())  # the workload, for WorkloadLimit
@@ -380,9 +418,11 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
     methods["gymnasium"] = GymSync(task, gym_id, n, seconds)
     if envpool_ok:
         methods["envpool"] = EnvPoolSync(task, gym_id, n, threads, seconds)
-    methods["limit"] = WorkloadLimit(methods["mjrl"])
+    slots = methods["mjrl"].sampling == "slots"
+    if not slots:  # slots restart episodes: no one open-loop workload to replay
+        methods["limit"] = WorkloadLimit(methods["mjrl"])
     methods["limit (long episode)"] = PhysicsLimit(task, seconds)
-    if threads > 1:  # what the threads deliver natively: the machine's real ceiling
+    if threads > 1 and not slots:  # what the threads deliver natively: the real ceiling
         methods["native threads"] = WorkloadLimit(methods["mjrl"], threads)
     cpu = {}
     try:
@@ -391,7 +431,8 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
         for m in methods.values():
             m.close()
     for k in ("limit", "limit (long episode)"):
-        rates[k] = [r * threads for r in rates[k]]
+        if k in rates:
+            rates[k] = [r * threads for r in rates[k]]
     ratios = {}
     for peer in ("gymnasium", "envpool", "limit", "limit (long episode)", "native threads"):
         if peer in rates:
@@ -399,9 +440,10 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
             if "mjrl (batch engine)" in rates:
                 ratios[peer + " (batch engine)"] = [
                     a / b for a, b in zip(rates["mjrl (batch engine)"], rates[peer], strict=True)]
+    mode = ", every slot kept busy" if slots else ""
     labels = {
-        "mjrl": f"mjrl BatchSim sampler, rollout engine ({threads} threads)",
-        "mjrl (batch engine)": f"mjrl BatchSim sampler, batch engine ({threads} threads)",
+        "mjrl": f"mjrl BatchSim sampler, rollout engine ({threads} threads{mode})",
+        "mjrl (batch engine)": f"mjrl BatchSim sampler, batch engine ({threads} threads{mode})",
         "gymnasium": f"gymnasium {gymnasium.__version__} SyncVectorEnv {gym_id} (1 thread)",
         "envpool": f"{envpool_msg} {gym_id} sync ({threads} threads)",
         "limit": f"physics limit: mjrl's episodes replayed by 1-thread native mj_step "
@@ -429,15 +471,21 @@ def main_table(kind: str, n: int, threads: int, repeats: int, seconds: float,
         print(f"| mjrl{engine} / {peer} | {fmt_ratio(v)} | {verdict} |")
     if not envpool_ok:
         print(f"| mjrl / envpool | n/a: {envpool_msg} | - |")
-    eff = ", ".join(f"{k} {np.median(cpu['limit']) / np.median(cpu[k]):.2f}"
+    limit = "limit (long episode)" if slots else "limit"
+    eff = ", ".join(f"{k} {np.median(cpu[limit]) / np.median(cpu[k]):.2f}"
                     for k in cpu if not k.startswith("limit"))
-    print("\nCPU efficiency (physics-limit CPU time / method CPU time per env step; 1 = no "
+    print(f"\nCPU efficiency ({limit} CPU time / method CPU time per env step; 1 = no "
           f"overhead over bare mj_step): {eff}")
+    if slots:
+        print("\nmjrl keeps every slot busy here (an ended episode is replaced at the next "
+              "step, `mjrl.slots`), as gymnasium and EnvPool reset theirs; the env steps "
+              "counted are the steps of running episodes.")
     return {"task": kind, "n": n, "threads": threads, "rates": rates, "ratios": ratios,
-            "cpu_us_per_step": cpu,
-            "limit_workload": {"seed": methods["mjrl"].last[0],
-                               "horizon": int(methods["mjrl"].last[1].shape[0]),
-                               "episodes": int(methods["mjrl"].last[1].shape[1])}}
+            "cpu_us_per_step": cpu, "sampling": methods["mjrl"].sampling,
+            "limit_workload": None if slots else {
+                "seed": methods["mjrl"].last[0],
+                "horizon": int(methods["mjrl"].last[1].shape[0]),
+                "episodes": int(methods["mjrl"].last[1].shape[1])}}
 
 
 def scaling_table(ns, threads_list, repeats, seconds, envpool_ok) -> list[dict]:
@@ -506,9 +554,10 @@ def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
     rows = []
     for task in (bench_task("cartpole"), registry.make("hopper")):
         for n in ns:
-            methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds),
+            methods = {"held": MjrlSampler(task, n, threads, "rollout", seconds,
+                                           sampling="episodes"),
                        "simulated on": MjrlSampler(task, n, threads, "rollout", seconds,
-                                                   sim_cls=SimulateEnded)}
+                                                   sim_cls=SimulateEnded, sampling="episodes")}
             rates, ratio = _paired(methods, repeats)
             share = methods["held"].env_steps / methods["held"].simulated
             lanes = methods["held"].sim.lanes
@@ -517,6 +566,62 @@ def ended_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
             rows.append({"task": task.name, "n": n, "lanes": lanes, "running_share": share,
                          "rates": rates, "held/simulated": ratio})
     return rows
+
+
+@contextlib.contextmanager
+def competing_process():
+    """One busy process (``python -c 'while True: pass'``, at this process's nice) on
+    the machine meanwhile, ended by its PID afterwards; yields the PID."""
+    proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield proc.pid
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def competitor_table(n: int, threads: int, repeats: int, seconds: float, envpool_ok: bool,
+                     envpool_msg: str) -> dict:
+    """Robustness under load: half-cheetah, mjrl's sampler (lanes on thread pools of the
+    parent's size, the default), the former lanes pinned to one thread each, and
+    EnvPool, measured interleaved without and then with one competing busy process."""
+    task = bench_task("half-cheetah")
+    gym_id = TASKS["half-cheetah"][1]
+    print(f"\n## with one competing busy process: half-cheetah, N = {n}, {threads} threads, "
+          f"{repeats} repeats of ~{seconds:g} s per method, quiet then with the competitor\n")
+    methods = {"mjrl": MjrlSampler(task, n, threads, "rollout", seconds),
+               "mjrl, lanes pinned to one thread": MjrlSampler(task, n, threads, "rollout",
+                                                               seconds, sim_cls=PinnedLanes)}
+    if envpool_ok:
+        methods["envpool"] = EnvPoolSync(task, gym_id, n, threads, seconds)
+    lanes = methods["mjrl"].sim.lanes
+    try:
+        quiet = interleaved(methods, repeats)
+        with competing_process() as pid:
+            busy = interleaved(methods, repeats)
+    finally:
+        for m in methods.values():
+            m.close()
+    print(f"(mjrl: {lanes} lane(s); the competitor was PID {pid})\n")
+    print("| method | quiet env steps/s | with the competitor | with / quiet |\n"
+          "|---|---|---|---|")
+    for k in methods:
+        ratio = [b / q for b, q in zip(busy[k], quiet[k], strict=True)]
+        print(f"| {k} | {fmt_rate(quiet[k])} | {fmt_rate(busy[k])} | {fmt_ratio(ratio)} |")
+    out = {"n": n, "threads": threads, "lanes": lanes, "quiet": quiet, "busy": busy}
+    if envpool_ok:
+        print("\n| ratio | quiet | with the competitor | target |\n|---|---|---|---|")
+        for k in (m for m in methods if m != "envpool"):
+            rq = [a / b for a, b in zip(quiet[k], quiet["envpool"], strict=True)]
+            rb = [a / b for a, b in zip(busy[k], busy["envpool"], strict=True)]
+            target = "-"
+            if k == "mjrl":
+                target = f">= 1.0 {'met' if spread(rb)[0] >= 1.0 else 'NOT met'}"
+            print(f"| {k} / envpool | {fmt_ratio(rq)} | {fmt_ratio(rb)} | {target} |")
+            out[f"{k}/envpool"] = {"quiet": rq, "busy": rb}
+    else:
+        print(f"\nEnvPool: n/a: {envpool_msg}")
+    return out
 
 
 def turns_table(ns, threads: int, repeats: int, seconds: float) -> list[dict]:
@@ -564,6 +669,8 @@ class EpisodeSampler(MjrlSampler):
     once per episode, as EnvPool's auto-reset counts it: the suite's cheetah settles
     for 200 physics steps at every reset, which a short calibrated horizon would
     charge many times over. ``workload``: run once more, for `WorkloadLimit`."""
+
+    sampling = "episodes"
 
     def __init__(self, task, n, threads, horizon, workload=True):
         self.task, self.n = task, n
@@ -762,6 +869,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the terminating-task table (ended episodes held vs simulated on)")
     p.add_argument("--no-turns", action="store_true",
                    help="skip the lanes table (taking turns at Python vs interleaving it)")
+    p.add_argument("--no-competitor", action="store_true",
+                   help="skip the table with one competing busy process")
     p.add_argument("--dmc-tasks", default=",".join(DMC_TASKS),
                    help="dm_control table tasks (" + ", ".join(DMC_TASKS) + ")")
     p.add_argument("--no-dmc", action="store_true",
@@ -844,6 +953,9 @@ def main(argv=None) -> int:
         # many short repeats: the gain is a few per cent, the noise of one repeat ~10%
         result["turns"] = turns_table(sorted({64, 256, args.n}), threads, 10 * args.repeats,
                                       args.seconds / 3)
+    if not args.no_competitor:
+        result["competitor"] = competitor_table(args.n, threads, args.repeats, args.seconds,
+                                                ok, msg)
     if not args.no_dmc:
         result["dmc"] = dmc_table([k.strip() for k in args.dmc_tasks.split(",")], args.n,
                                   threads, args.repeats, ok, msg,

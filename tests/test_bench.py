@@ -101,15 +101,38 @@ def test_bad_options_are_one_line_and_status_2(argv, says, capsys):
 
 
 def test_mjrl_rate_counts_only_the_steps_episodes_ran():
-    """InvertedPendulum episodes terminate: the sampler stops once all have ended, and
-    the rate counts the env steps run, not N x horizon."""
+    """InvertedPendulum episodes terminate: sampling whole episodes stops once all have
+    ended, and the rate counts the env steps run, not N x horizon."""
     task = throughput.bench_task("cartpole")
-    sampler = throughput.MjrlSampler(task, 8, 1, seconds=0.02)
+    sampler = throughput.MjrlSampler(task, 8, 1, seconds=0.02, sampling="episodes")
     sampler.horizon = 1000
     sampler.run()
     # the untrained policy drops the pole long before 1000 steps
     assert 8 <= sampler.env_steps < 8 * 1000
     sampler.close()
+
+
+def test_terminating_tasks_keep_every_slot_busy_as_the_peers_reset():
+    task = throughput.bench_task("cartpole")
+    sampler = throughput.MjrlSampler(task, 8, 1, seconds=0.02)
+    assert sampler.sampling == "slots"
+    sampler.horizon = 200
+    sampler.run()
+    assert sampler.env_steps == 8 * 200  # every slot ran its 200 steps
+    sampler.close()
+
+
+def test_the_competitor_table_measures_with_and_without_a_busy_process(capsys):
+    import os
+
+    out = throughput.competitor_table(64, 2, repeats=1, seconds=0.02, envpool_ok=False,
+                                      envpool_msg="not measured here")
+    assert out["lanes"] == 2 and set(out["quiet"]) == set(out["busy"]) == {
+        "mjrl", "mjrl, lanes pinned to one thread"}
+    printed = capsys.readouterr().out
+    pid = int(printed.split("the competitor was PID ")[1].split(")")[0])
+    with pytest.raises(ProcessLookupError):  # ended by its PID
+        os.kill(pid, 0)
 
 
 def test_the_terminating_task_table_compares_held_and_simulated_on_episodes(capsys):

@@ -237,8 +237,15 @@ def _optimizer_state(baseline) -> dict:
     return baseline.optimizer.state_dict() if hasattr(baseline, "optimizer") else {}
 
 
+# Options added after checkpoints were first written, with the value that gives the
+# algorithm those checkpoints were trained with: a resumed old run samples and
+# steps as it did (its products still round as today's code rounds them).
+BEFORE_OPTIONS = {"sampling": "episodes", "npg_fisher_fraction": 1.0}
+
+
 def config_of(payload: dict, origin: str = "checkpoint") -> TrainConfig:
-    """The `TrainConfig` saved in a checkpoint payload."""
+    """The `TrainConfig` saved in a checkpoint payload (an option it predates takes
+    its `BEFORE_OPTIONS` value)."""
     try:
         values = tomllib.loads(payload["config"])["train"]
     except (KeyError, TypeError, tomllib.TOMLDecodeError):
@@ -246,6 +253,7 @@ def config_of(payload: dict, origin: str = "checkpoint") -> TrainConfig:
             f"{origin} holds no readable config; it is damaged or not an mjrl checkpoint: "
             "retrain, or resume from an intact copy"
         ) from None
+    values = {**BEFORE_OPTIONS, **values}
     return TrainConfig().with_overrides(values, origin=origin).validate()
 
 

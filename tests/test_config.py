@@ -84,3 +84,15 @@ def test_a_run_written_with_the_former_sentinels_resumes_as_unset(tmp_path):
     # the first two iterations are the old run's own lines
     lines = [json.loads(x) for x in (LEGACY / "metrics.jsonl").read_text().splitlines()]
     assert a[:2] == [{k: v for k, v in m.items() if k not in TIMINGS} for m in lines]
+
+
+def test_a_run_from_before_slots_and_fisher_shares_resumes_with_its_algorithm():
+    """A checkpoint whose config predates `sampling` and `npg_fisher_fraction` resumes
+    sampling whole episodes with the Fisher over every step, as it was trained."""
+    payload = checkpoint.load(LEGACY)
+    saved = tomllib.loads(payload["config"])["train"]
+    assert "sampling" not in saved and "npg_fisher_fraction" not in saved
+    cfg = config_of(payload)
+    assert (cfg.sampling, cfg.npg_fisher_fraction) == ("episodes", 1.0)
+    new = config_of({"config": to_toml(TrainConfig())})
+    assert (new.sampling, new.npg_fisher_fraction) == ("auto", 0.2)

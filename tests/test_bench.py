@@ -183,3 +183,11 @@ def test_gymnasiums_half_cheetah_warns_once_per_vector_env(capfd, tmp_path, monk
     assert (out.out + out.err).count("settotalmass") == 1
     after = mujoco.MjLogConfig.get()  # the log settings are restored
     assert (after.logto_console, after.logto_file) == (before.logto_console, before.logto_file)
+
+
+def test_update_cost_times_the_npg_step_and_the_fit(capsys):
+    import update_cost
+
+    out = update_cost.main(["--task", "hopper", "--repeats", "1", "--threads", "1"])
+    assert len(out["npg"]) == len(out["fit"]) == 1 and out["npg"][0] > 0
+    assert "(slots)" in capsys.readouterr().out

@@ -281,6 +281,17 @@ class DataFields:
         for name in self.names:
             current[name][...] = fresh[name]
 
+    def set_rows(self, ids: np.ndarray, state) -> None:
+        """Episodes ``ids`` take the fields of ``state`` (``[len(ids)]``, new episodes):
+        its own if it carries them all, else computed as at an initial state."""
+        given = getattr(state, "fields", None) or {}
+        if not all(name in given and len(given[name]) == len(ids) for name in self.names):
+            models = None if self.models is None else [self.models[i] for i in ids]
+            given = initial_fields(self.model, self.names, state.qpos, state.qvel,
+                                   state.act, state.time, models)
+        for name in self.names:
+            self.current[name][ids] = given[name]
+
     def assign(self, lo: int, hi: int, fields: dict[str, np.ndarray]) -> None:
         """Episodes lo..hi take ``fields`` (a lane's current fields)."""
         for name in self.names:

@@ -23,7 +23,9 @@ Held episodes: ``step(action, hold=mask)`` does not simulate the masked episodes
 terminated or diverged, whose later steps are masked anyway.
 
 Lanes (rollout engine): with more than one simulator thread the batch is split into ``lanes``
-contiguous blocks of episodes, each a single-threaded BatchSim of its own.
+contiguous blocks of episodes, each a BatchSim of its own on its own thread pool
+of the parent's thread count (so a lane whose core is taken by another process
+still gets its physics done by the other threads, as one pool would).
 `mjrl.rollout.sample` drives every lane from its own Python thread (the
 simulator and torch release the GIL), so one lane's policy forward and
 bookkeeping overlap the other lanes' physics and no thread waits at a
@@ -145,7 +147,7 @@ class BatchSim:
             task's model for every episode.
         engine: ``"rollout"`` or ``"batch"`` (see the module docstring).
         lanes: blocks of episodes sampled concurrently by `mjrl.rollout.sample`,
-            each on one thread; default (rollout engine): one per simulator
+            each from its own Python thread; default (rollout engine): one per simulator
             thread, with at least `DEFAULT_LANE_EPISODES` episodes each; 1 for
             the batch engine and for a task with ``thread_safe = False``.
     """
@@ -220,13 +222,14 @@ class BatchSim:
         return lanes
 
     def lane_sims(self) -> list[tuple[int, int, BatchSim]]:
-        """The lanes as (first episode, end, single-threaded BatchSim of those episodes)."""
+        """The lanes as (first episode, end, BatchSim of those episodes on a thread pool
+        of this BatchSim's thread count)."""
         if self._lane_sims is None:
             edges = lane_edges(self.n, self.lanes)
             models = self._ctor_models
             self._lane_sims = [
-                (lo, hi, BatchSim(self.task, hi - lo, nthread=1, engine=self.engine, lanes=1,
-                                  models=None if models is None else models[lo:hi]))
+                (lo, hi, BatchSim(self.task, hi - lo, nthread=self.nthread, engine=self.engine,
+                                  lanes=1, models=None if models is None else models[lo:hi]))
                 for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
         return self._lane_sims
 
@@ -288,6 +291,37 @@ class BatchSim:
         self.step_index = state.step
         self._engine.start(~self.diverged)
         return self.state()
+
+    def start_episodes(self, ids: np.ndarray, state: State) -> State:
+        """Start new episodes in rows ``ids`` from ``state`` (``[len(ids)]``, e.g. from
+        ``task.initial_batch``), the other rows untouched; returns the current state
+        as views (see `state`). A new episode's row is not diverged, and with the
+        ``randomize`` task option it takes the episode's own model. The sampler
+        with every slot busy (`mjrl.slots`) restarts ended episodes this way."""
+        ids = np.asarray(ids, dtype=np.intp)
+        m, lay = self.model, self.layout
+        x = np.zeros((len(ids), self.nstate))
+        x[:, lay["time"]] = np.asarray(state.time).reshape(len(ids), 1)
+        x[:, lay["qpos"]] = state.qpos
+        x[:, lay["qvel"]] = state.qvel
+        if m.na:
+            x[:, lay["act"]] = state.act
+        self._x[ids] = x
+        self._sensordata[ids] = np.asarray(state.sensordata, dtype=np.float64)
+        models = getattr(state, "models", None)
+        if models is not None:
+            if len(models) != len(ids):
+                raise ValueError(f"state has {len(models)} models for {len(ids)} episodes")
+            episode_models = list(self._episode_models or self._default_models)
+            for i, model in zip(ids, models, strict=True):
+                episode_models[i] = model
+            self._episode_models = self._models = episode_models
+        if self._data_fields is not None:
+            self._data_fields.set_models(self._episode_models)
+            self._data_fields.set_rows(ids, state)
+        self.diverged[ids] = ~(np.isfinite(x).all(1) & (np.abs(x) < MAX_VALUE).all(1))
+        self._engine.restart(ids, ~self.diverged[ids])
+        return self.state(copy=False)
 
     @property
     def _time(self) -> np.ndarray:

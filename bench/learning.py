@@ -54,20 +54,66 @@ from pathlib import Path
 
 import numpy as np
 
-# Published results the issue measures against (score = the benchmark's episode return).
+# Published results the issues measure against (score = the benchmark's episode return),
+# each with its source:
+# - SB3-zoo: rl-baselines3-zoo's benchmark table (gymnasium v3 envs, one run each);
+# - CleanRL PPO 1M: ppo_continuous_action.py at its default 1M env steps, mean over 3
+#   seeds (docs.cleanrl.dev/rl-algorithms/ppo/, tag v1.0.0-13-gcbd83f6; gymnasium v4 and
+#   dm_control via shimmy); CleanRL PPO 8M: the same script for 8M steps, 10 seeds
+#   (docs.cleanrl.dev/rl-algorithms/rpo/, the PPO column);
+# - SAC 1M (tdmpc2): the mean over the 3 seeds at step 1,000,000 of
+#   github.com/nicklashansen/tdmpc2 results/sac/<task>.csv.
+# The scores are the papers' (their training policies' returns); ours are deterministic
+# evaluations.
 ANCHORS = {
-    "half-cheetah": "Spinning Up VPG 3M: ~630; SB3-zoo A2C 1M: 3041 (target >= 1500 at 3M)",
-    "hopper": "Spinning Up VPG 3M: ~815; SB3-zoo A2C 1M: 733 (target >= 1500 at 3M)",
-    "walker2d": "Spinning Up VPG 3M: ~470; SB3-zoo A2C 1M: 582 (target >= 1000 at 3M)",
-    "swimmer": "Spinning Up VPG 3M: ~52; SB3-zoo A2C 1M: 201 (target >= 100 at 3M)",
-    "dmc-cartpole-swingup": "CleanRL PPO 8M: 641 (target >= 700 within 2M)",
-    "dmc-pendulum-swingup": "none (report what it reaches)",
+    "half-cheetah": "Spinning Up VPG 3M: ~630; SB3-zoo A2C 1M: 3041, PPO 1M: 5819 "
+                    "(target >= 1500 at 3M)",
+    "hopper": "Spinning Up VPG 3M: ~815; SB3-zoo A2C 1M: 733, PPO 1M: 2410 "
+              "(target >= 1500 at 3M)",
+    "walker2d": "Spinning Up VPG 3M: ~470; SB3-zoo A2C 1M: 582, PPO 1M: 3479 "
+                "(target >= 1000 at 3M)",
+    "swimmer": "Spinning Up VPG 3M: ~52; SB3-zoo A2C 1M: 201, PPO 1M: 282 "
+               "(target >= 100 at 3M)",
+    "ant": "SB3-zoo PPO 1M: 1327; ARS 75M: 2334; CleanRL PPO 8M: 1824 (target >= 2500 at 5M)",
+    "humanoid": "SB3-zoo SAC 2M: 6232; CleanRL PPO 1M: 716, 8M: 583 (target >= 2000 at 10M)",
+    "humanoid-standup": "CleanRL PPO 8M: 109326 (target >= 100000 at 3M)",
+    "inverted-pendulum": "CleanRL PPO 1M: 963, 8M: 889 (target 1000 within 200k)",
+    "inverted-double-pendulum": "CleanRL PPO 8M: 5626 (target >= 9000 at 1M)",
+    "gym-reacher": "CleanRL PPO 8M: -4.65 (target >= -5 at 1M)",
+    "pusher": "CleanRL PPO 1M: -40.4, 8M: -30.4 (target >= -25 at 1M)",
+    "dmc-cartpole-swingup": "CleanRL PPO 1M: 641, 8M: 584; SAC 1M: 839 (target >= 700 "
+                            "within 2M)",
+    "dmc-pendulum-swingup": "CleanRL PPO 1M: 243, 8M: 465; SAC 1M: 354",
+    "dmc-cheetah-run": "CleanRL PPO 1M: 433, 8M: 474; SAC 1M: 730",
+    "dmc-walker-stand": "CleanRL PPO 1M: 564, 8M: 454; SAC 1M: 949",
+    "dmc-walker-walk": "CleanRL PPO 1M: 393, 8M: 309; SAC 1M: 957",
+    "dmc-walker-run": "CleanRL PPO 1M: 126, 8M: 124; SAC 1M: 635",
+    "dmc-hopper-stand": "CleanRL PPO 1M: 2.7, 8M: 3.1; SAC 1M: 302",
+    "dmc-finger-spin": "CleanRL PPO 1M: 590, 8M: 628; SAC 1M: 878",
+    "dmc-reacher-easy": "CleanRL PPO 1M: 626, 8M: 769; SAC 1M: 914",
+    "dmc-reacher-hard": "CleanRL PPO 1M: 444, 8M: 637; SAC 1M: 928",
+    "dmc-ball_in_cup-catch": "CleanRL PPO 1M: 901, 8M: 938; SAC 1M: 978",
+    "dmc-point_mass-easy": "CleanRL PPO 1M: 274, 8M: 530; SAC 1M: none published",
+    "dmc-cartpole-balance": "CleanRL PPO 1M: 855, 8M: 792; SAC 1M: 998",
+    "dmc-cartpole-swingup_sparse": "CleanRL PPO 1M: 51, 8M: 240; SAC 1M: 790",
+    "dmc-humanoid-stand": "CleanRL PPO 1M: 6.6, 8M: 21; SAC 1M: 6.4",
 }
 
 # Scores every seed should reach (the learning-quality issues' targets), at the budgets
-# of the committed table. A task without one reports no share.
+# of the committed tables. A task without one reports no share. The dm_control suite's
+# target (issue 26) is published PPO at the same or a larger budget: CleanRL's at 8M,
+# or at 1M where that is higher, against our 3M.
 TARGETS = {"half-cheetah": 1500.0, "hopper": 1500.0, "walker2d": 1000.0, "swimmer": 100.0,
-           "dmc-cartpole-swingup": 700.0}
+           "dmc-cartpole-swingup": 700.0,
+           "ant": 2500.0, "humanoid": 2000.0, "humanoid-standup": 100000.0,
+           "inverted-pendulum": 1000.0, "inverted-double-pendulum": 9000.0,
+           "gym-reacher": -5.0, "pusher": -25.0,
+           "dmc-cheetah-run": 474.0, "dmc-walker-stand": 564.0, "dmc-walker-walk": 393.0,
+           "dmc-walker-run": 126.0, "dmc-hopper-stand": 3.1, "dmc-finger-spin": 628.0,
+           "dmc-reacher-easy": 769.0, "dmc-reacher-hard": 637.0,
+           "dmc-ball_in_cup-catch": 938.0, "dmc-point_mass-easy": 530.0,
+           "dmc-cartpole-balance": 855.0, "dmc-cartpole-swingup_sparse": 240.0,
+           "dmc-humanoid-stand": 21.0}
 
 
 def _ints(text: str, what: str) -> list[int]:
@@ -303,6 +349,13 @@ def plot(task: str, rs: list[dict], path: Path) -> None:
     plots.finish(fig, ax, path, "env steps", ylabel, task)
 
 
+def target_ratio(scores, target: float) -> np.ndarray:
+    """Scores on the scale of their target, 1 + (score - target) / |target|: score /
+    target for a positive target; for a negative one (a return that only costs, as the
+    reacher's and pusher's) 1 at the target, more above it, 2 at a return of 0."""
+    return 1.0 + (np.asarray(scores, dtype=float) - target) / abs(target)
+
+
 def normalized_results(runs: dict[str, list[dict]]) -> tuple[dict, dict]:
     """Each task's final results on a scale shared across tasks, for the aggregate
     figure: ``({mirror: score / target}, {cost-only task: final / initial cost})``.
@@ -312,7 +365,7 @@ def normalized_results(runs: dict[str, list[dict]]) -> tuple[dict, dict]:
         scores = final_scores(rs)
         if None not in scores:
             if task in TARGETS:
-                mirrors[task] = np.array(scores) / TARGETS[task]
+                mirrors[task] = target_ratio(scores, TARGETS[task])
             continue
         init = np.array([r["curve"][0]["cost_mean"] for r in rs])
         final = np.array([r["curve"][-1]["cost_mean"] for r in rs])

@@ -212,6 +212,23 @@ def test_table_reports_iqm_interval_worst_seed_and_share_at_target():
     assert learning._ints("0-4,7", "--seeds") == [0, 1, 2, 3, 4, 7]
 
 
+def test_a_negative_target_counts_returns_above_it_and_scales_them_the_right_way():
+    """Reacher's and pusher's returns are negative: -4 is better than the target -5, so
+    the share counts it and the aggregate figure puts it above 1, and -10 below."""
+    def run(seed, score):
+        return {"seed": seed, "env_steps": 3000, "train_seconds": 10.0, "benchmark": "b",
+                "curve": [{"env_steps": 0, "cost_mean": 0.0, "score_mean": -50.0},
+                          {"env_steps": 3000, "cost_mean": -score, "score_mean": score}]}
+
+    runs = {"gym-reacher": [run(0, -4.0), run(1, -5.0), run(2, -10.0)]}
+    row = next(line for line in learning.table(runs, "cmd").splitlines()
+               if line.startswith("| gym-reacher"))
+    assert [c.strip() for c in row.split("|")][6] == "2/3 (>= -5)"
+    mirrors, _ = learning.normalized_results(runs)
+    assert mirrors["gym-reacher"].tolist() == [1.2, 1.0, 0.0]
+    assert learning.target_ratio([3000.0], 1500.0).tolist() == [2.0]
+
+
 def test_a_saved_run_with_the_former_sentinels_is_the_same_run_unset():
     """learning.json files written before None say horizon 0 and discount -1 for the
     task's values; --resume reuses such a run for a config that leaves them unset."""

@@ -21,7 +21,7 @@ Stable API (kept backwards-compatible): the class attributes ``name``, ``xml``,
 ``goal_joints``, ``data_fields``, ``data_stage``, ``defaults``; the methods
 ``initial_state``, ``observe``, ``cost``, ``transition_cost``, ``terminal``,
 ``observation_names``, ``action_names``; the derived ``model``, ``dt``,
-``act_dim``, ``obs_dim``, ``action_bounds``, ``initial_batch``, ``info``,
+``act_dim``, ``obs_dim``, ``action_bounds``, ``terminates``, ``initial_batch``, ``info``,
 ``validate`` and ``benchmark_return`` (``benchmark_score``, its former name, still works);
 and the optional hooks ``applied_control`` and ``applied_force`` that
 `BatchSim` calls every control step (the task options in
@@ -182,6 +182,11 @@ class Task:
     def terminal(self, state: State) -> np.ndarray | None:
         """Which episodes have terminated in ``state``, ``[N]`` bool, or None (never)."""
         return None
+
+    @property
+    def terminates(self) -> bool:
+        """Whether episodes can end before H: the task defines ``terminal``."""
+        return type(self).terminal is not Task.terminal
 
     # --- names, for recordings ----------------------------------------------------
     def observation_names(self) -> list[str] | None:

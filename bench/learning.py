@@ -525,10 +525,11 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def _write(path: Path, text: str) -> None:
-    """Write whole or not at all: an interrupted write leaves the previous file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    """Write whole or not at all: an interrupted write leaves the previous file, and two
+    invocations writing the same --out never share a temporary file."""
+    from mjrl import atomic
+
+    atomic.write_text(path, text)
 
 
 def _screenshot(run: dict, path: Path, step: int | None) -> None:

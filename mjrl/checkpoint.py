@@ -1,9 +1,9 @@
 """Checkpoints: one ``torch.save`` dict of ``state_dict``s plus plain data.
 
-The payload is serialized in memory, written to a temporary file beside the
-checkpoint, flushed to disk (``fsync``) and then ``os.replace``d into place,
-so a crash, a kill or a full disk never leaves a half-written checkpoint: the
-previous one stays intact. Loaded with ``weights_only=True``: no pickled
+The payload is serialized in memory and written with `mjrl.atomic.write_bytes`
+(a temporary file of this process, ``fsync``, ``os.replace``), so a crash, a
+kill or a full disk never leaves a half-written checkpoint: the previous one
+stays intact. Loaded with ``weights_only=True``: no pickled
 objects, ever.
 
 Every checkpoint carries ``format_version``. A checkpoint from a newer mjrl
@@ -13,11 +13,11 @@ is refused with a message rather than misread.
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 
 import torch
 
+from mjrl import atomic
 from mjrl.errors import CheckpointError
 
 FORMAT_VERSION = 1
@@ -35,40 +35,14 @@ def save(path: str | Path, payload: dict) -> None:
     path = Path(path)
     buf = io.BytesIO()
     torch.save({"format_version": FORMAT_VERSION, **payload}, buf)
-    tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getbuffer())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:  # a full disk, or a second Ctrl-C mid-write
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        if not isinstance(exc, OSError):
-            raise
+        atomic.write_bytes(path, buf.getbuffer())
+    except OSError as exc:
         kept = "the previous checkpoint is intact" if path.exists() else "no checkpoint was kept"
         raise CheckpointError(
             f"could not write checkpoint {path}: {exc.strerror or exc}; {kept}. Free disk "
             f"space or fix the directory, then continue with `mjrl train --resume {path.parent}`"
         ) from None
-    _fsync_dir(path.parent)
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make the rename itself durable (best effort; not every OS allows it)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def load(path: str | Path) -> dict:

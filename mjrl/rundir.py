@@ -7,12 +7,20 @@ A run directory holds ``config.toml`` (the config the run uses),
 refuses to clobber an existing run; `writing` turns a failed write (a full
 disk, a read-only directory) into a `RunDirError` that names the file and says
 whether the checkpoint in the directory is intact.
+
+One process at a time writes a run: `RunLock` is an exclusive ``flock`` on the
+directory's ``.lock`` file, taken before anything in it changes and held until
+the run ends. A second process is refused with a `RunDirError` naming the
+holder; the kernel releases the lock of a process that dies, however it dies,
+so a killed run never blocks its resume.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shlex
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime
@@ -20,12 +28,20 @@ from pathlib import Path
 
 import mujoco
 
-from mjrl import checkpoint
+from mjrl import atomic, checkpoint
 from mjrl.config import TrainConfig, to_toml
 from mjrl.errors import RunDirError
 
-RUN_FILES = ("metrics.jsonl", checkpoint.NAME, checkpoint.NAME + ".tmp", "episodes.rrd",
-             "episodes.rrd.tmp")
+try:
+    import fcntl
+except ImportError:  # not POSIX: runs are not locked
+    fcntl = None
+
+LOCK = ".lock"
+# What --overwrite removes: the files a run writes, and the temporary files of
+# writes that a kill interrupted (`mjrl.atomic`; older mjrl wrote NAME.tmp).
+RUN_FILES = ("metrics.jsonl", checkpoint.NAME, "episodes.rrd", "config.toml")
+TEMPORARY_FILES = (".*.tmp", checkpoint.NAME + ".tmp", "metrics.jsonl.tmp")
 
 
 def default_run_dir(task: str) -> Path:
@@ -45,13 +61,16 @@ def check_writable(run_dir: Path) -> None:
         ) from None
 
 
-def prepare_run_dir(run_dir: Path, overwrite: bool) -> Path:
-    """Make a fresh run directory; refuse to clobber an existing run."""
+def prepare_run_dir(run_dir: Path, overwrite: bool) -> RunLock:
+    """Make a fresh run directory and lock it; refuse to clobber an existing run.
+
+    Returns the held `RunLock` (release it when the run ends).
+    """
     run_dir = Path(run_dir)
     if run_dir.exists() and not run_dir.is_dir():
         raise RunDirError(f"{run_dir} exists and is not a directory; choose another --out")
     try:
-        used = run_dir.is_dir() and any(run_dir.iterdir())
+        used = run_dir.is_dir() and any(p.name != LOCK for p in run_dir.iterdir())
     except OSError as exc:
         raise RunDirError(f"cannot read run directory {run_dir} ({exc.strerror}); "
                           "choose another --out") from None
@@ -62,10 +81,87 @@ def prepare_run_dir(run_dir: Path, overwrite: bool) -> Path:
             "another --out"
         )
     check_writable(run_dir)
-    with writing(run_dir):
-        for name in RUN_FILES:
-            (run_dir / name).unlink(missing_ok=True)
-    return run_dir
+    lock = RunLock(run_dir).acquire()
+    try:
+        with writing(run_dir):
+            for name in RUN_FILES:
+                (run_dir / name).unlink(missing_ok=True)
+            for pattern in TEMPORARY_FILES:
+                for path in run_dir.glob(pattern):
+                    path.unlink(missing_ok=True)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+class RunLock:
+    """The exclusive lock of a run directory: an ``flock`` on its `LOCK` file.
+
+    The holder writes its pid and command line into the file, so that a
+    process refused the lock can say who holds it. Usable as a context manager.
+    """
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> RunLock:
+        """Take the lock, or raise `RunDirError` naming the process that holds it."""
+        if fcntl is None or self._fd is not None:
+            return self
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise RunDirError(
+                f"cannot write to run directory {self.run_dir} ({exc.strerror or exc}); "
+                "choose another --out, or fix its permissions or free space") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = _read_holder(fd)
+            os.close(fd)
+            raise RunDirError(
+                f"run directory {self.run_dir} is in use by {holder}: one process at a time "
+                "may write a run; wait for it to end (or stop it), then try again"
+            ) from None
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()} {_command()}\n".encode())
+        except OSError:
+            pass  # the lock holds all the same; only the holder's name is missing
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor releases the flock
+            self._fd = None
+
+    def __enter__(self) -> RunLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _command() -> str:
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).name in ("mjrl", "cli.py", "__main__.py"):
+        argv = ["mjrl", *argv[1:]]
+    return shlex.join(argv)[:300]
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 400, 0).decode("utf-8", "replace").strip()
+    except OSError:
+        text = ""
+    pid, _, command = text.partition(" ")
+    if not pid.isdigit():
+        return "another process"
+    return f"process {pid} ({command})" if command else f"process {pid}"
 
 
 @contextmanager
@@ -152,10 +248,8 @@ class MetricsLog:
                 if it > iteration:
                     break
                 kept.append(record)
-        tmp = self.path.with_name(self.path.name + ".tmp")
         with writing(self.path):
-            tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
-            os.replace(tmp, self.path)
+            atomic.write_text(self.path, "".join(json.dumps(r) + "\n" for r in kept))
         return kept
 
 
@@ -163,4 +257,4 @@ def write_config(run_dir: Path, config: TrainConfig) -> None:
     """``config.toml``: the config the run in ``run_dir`` uses."""
     path = Path(run_dir) / "config.toml"
     with writing(path):
-        path.write_text(to_toml(config))
+        atomic.write_text(path, to_toml(config))

@@ -53,6 +53,7 @@ from mjrl.rollout import torch_threads
 from mjrl.rundir import (
     MUJOCO_LOG,
     MetricsLog,
+    RunLock,
     check_writable,
     default_run_dir,
     mujoco_log,
@@ -201,6 +202,7 @@ class Trainer:
                                 unit="step")
             else:
                 bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
+            pending = None  # the exception ending the run, if one does
             try:
                 self.log.open()
                 while learner.iteration < cfg.iterations and self.stop_signal is None \
@@ -214,16 +216,32 @@ class Trainer:
                 sampler.close()
                 result = self._finish(threads)
                 reason = "finished"
-            except KeyboardInterrupt:
-                reason = "interrupted"
+            except BaseException as exc:
+                pending = exc
+                if isinstance(exc, KeyboardInterrupt):
+                    reason = "interrupted"
                 raise
             finally:
                 bar.close()
                 sampler.close()
                 self.log.close()
-                for cb in self.callbacks:
-                    cb.on_exit(self, reason)
+                self._exit_callbacks(reason, pending)
         return result
+
+    def _exit_callbacks(self, reason: str, pending: BaseException | None) -> None:
+        """Every callback's ``on_exit``. While an exception already ends the run, a
+        callback's own failure (say, the recording on the same full disk) is dropped,
+        so the user sees the first fault; otherwise the first failure is raised after
+        every callback has run."""
+        error = None
+        for cb in self.callbacks:
+            try:
+                cb.on_exit(self, reason)
+            except BaseException as exc:
+                if pending is None and error is None:
+                    error = exc
+        if error is not None:
+            raise error
 
     def _iterate(self, sampler, bar) -> None:
         cfg, learner = self.config, self.learner
@@ -288,10 +306,11 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     Raises `TrainingInterrupted` on SIGINT/SIGTERM (after a checkpoint).
     """
     learner = build(config)
-    run_dir = prepare_run_dir(Path(run_dir or default_run_dir(config.task)), overwrite)
-    write_config(run_dir, config)
-    callbacks = [*callbacks, RecorderCallback(run_dir, learner)]
-    return Trainer(learner, run_dir, progress=progress, callbacks=callbacks).run()
+    run_dir = Path(run_dir or default_run_dir(config.task))
+    with prepare_run_dir(run_dir, overwrite):  # locked until the run ends
+        write_config(run_dir, config)
+        callbacks = [*callbacks, RecorderCallback(run_dir, learner)]
+        return Trainer(learner, run_dir, progress=progress, callbacks=callbacks).run()
 
 
 # Options that may change when a run is resumed: they do not alter what is learned.
@@ -307,7 +326,8 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
 
     ``overrides`` may change the options in `RESUMABLE` (e.g. raise
     ``iterations``); anything else would change the run, so it is refused.
-    ``metrics.jsonl`` is cut back to the checkpoint's iteration first.
+    ``metrics.jsonl`` is cut back to the checkpoint's iteration first. The run
+    directory is locked before anything is read (`mjrl.rundir.RunLock`).
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -319,10 +339,16 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
             f"cannot resume {run_dir}: it has no {checkpoint.NAME} (the run stopped before its "
             f"first checkpoint); start it again with `mjrl train --out {run_dir} --overwrite`"
         )
+    with RunLock(run_dir):  # until the run ends: a process still writing it would move on
+        return _resume(run_dir, path, overrides or {}, progress, callbacks)
+
+
+def _resume(run_dir: Path, path: Path, overrides: dict, progress: bool,
+            callbacks: Sequence[Callback]) -> TrainResult:
     payload = checkpoint.load(path)
     saved = config_of(payload, origin=str(path))
-    cfg = saved.with_overrides(overrides or {}, origin="resume")
-    changed = [k for k in (overrides or {}) if k not in RESUMABLE
+    cfg = saved.with_overrides(overrides, origin="resume")
+    changed = [k for k in overrides if k not in RESUMABLE
                and getattr(cfg, k) != getattr(saved, k)]
     if changed:
         raise ConfigError(

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+import mjrl.atomic
 import mjrl.reinforce
 import mjrl.tasks.pendulum
 from mjrl import checkpoint, cli, registry
@@ -327,7 +328,7 @@ class FillDiskAfterFirstCheckpoint(Callback):
     def on_checkpoint(self, trainer, path):
         if self.first is None:
             self.first = (trainer.learner.iteration, path.read_bytes())
-            self.monkeypatch.setattr(checkpoint, "open",
+            self.monkeypatch.setattr(mjrl.atomic, "open",
                                      lambda p, mode: _FullDisk(open(p, mode), 1000),
                                      raising=False)
 
@@ -342,7 +343,7 @@ def test_disk_full_while_writing_checkpoint_keeps_previous(tmp_path, monkeypatch
     assert f"mjrl train --resume {tmp_path / 'run'}" in msg
     path = tmp_path / "run" / "checkpoint.pt"
     assert path.read_bytes() == hook.first[1]  # untouched, not half-overwritten
-    assert not (tmp_path / "run" / "checkpoint.pt.tmp").exists()
+    assert not list((tmp_path / "run").glob("*.tmp"))
     assert checkpoint.load(path)["iteration"] == hook.first[0] == 2
     monkeypatch.undo()
     result = resume(tmp_path / "run", progress=False)  # and the run can go on

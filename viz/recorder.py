@@ -3,10 +3,11 @@
 A finished ``.rrd`` cannot be appended to, and a file whose writer dies before
 closing has no footer (``rerun rrd verify`` rejects it). So `Recording` keeps
 what it has recorded in memory (float32 poses; docs/performance.md has the
-sizes) and `Recording.write` rewrites the whole file: into a temporary file
-in the same directory, closed (footer written), then ``os.replace``-d onto
-the target. The path therefore only ever holds a complete, valid recording:
-the previous one or the new one, even if the process is killed mid-write.
+sizes) and `Recording.write` rewrites the whole file: encoded in memory (footer
+included), written to a temporary file in the same directory, then
+``os.replace``-d onto the target (`mjrl.atomic`). The path therefore only ever
+holds a complete, valid recording: the previous one or the new one, even if
+the process is killed mid-write.
 
 During training, `RunRecorder` rewrites ``episodes.rrd`` each time it records
 episodes (every ``--record-every`` iterations, and the final policy). Training
@@ -23,19 +24,16 @@ at any time (it is idempotent and never leaves a broken file)::
 
 from __future__ import annotations
 
-import itertools
-import os
 import uuid
 from pathlib import Path
 
 import rerun as rr
 
+from mjrl import atomic
 from mjrl.learner import evaluate
 from mjrl.viz.blueprint import build_blueprint
 from mjrl.viz.curves import curve_entities, log_curves
 from mjrl.viz.episodes import Episode, actuator_names, episodes_from_trajectories, log_episode
-
-_counter = itertools.count()
 
 
 class Recording:
@@ -67,28 +65,31 @@ class Recording:
         return sorted({e.iteration for e in self.episodes})
 
     def write(self) -> Path:
-        """Write everything recorded so far; the file is replaced atomically."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{next(_counter)}.tmp")
+        """Write everything recorded so far; the file is replaced atomically.
+
+        rerun encodes the recording into memory (its footer included); the bytes
+        reach the disk through `mjrl.atomic.write_bytes`, so a full disk or a
+        read-only directory raises an ``OSError`` naming the cause, and the
+        previous file stays as it was.
+        """
         model = self.task.model
         rec = rr.RecordingStream(self.application_id, recording_id=self.recording_id)
+        stream = rr.binary_stream(rec)
         try:
-            try:
-                curves = _curve_entities(self.metrics)
-                rec.save(str(tmp), default_blueprint=build_blueprint(model, self.episodes, curves))
-                rec.send_recording_name(self.name)
-                names = actuator_names(model)
-                for ep in self.episodes:
-                    log_episode(rec, model, ep, names)
-                log_curves(rec, self.metrics)
-                rec.flush()
-            finally:
-                rec.disconnect()  # closes the file sink: writes the footer
-            if not rr.bindings.check_for_rrd_footer(str(tmp)):
-                raise RuntimeError(f"rerun wrote an incomplete file {tmp}")
-            os.replace(tmp, self.path)
+            curves = _curve_entities(self.metrics)
+            rec.send_blueprint(build_blueprint(model, self.episodes, curves),
+                               make_active=False, make_default=True)
+            rec.send_recording_name(self.name)
+            names = actuator_names(model)
+            for ep in self.episodes:
+                log_episode(rec, model, ep, names)
+            log_curves(rec, self.metrics)
+            rec.flush()
         finally:
-            tmp.unlink(missing_ok=True)  # only left over if something above failed
+            rec.disconnect()  # ends the stream: the footer
+        data = stream.read() or b""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_bytes(self.path, data)
         return self.path
 
 

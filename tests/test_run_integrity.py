@@ -1,0 +1,325 @@
+"""A run's integrity: one writer per run, full disks, lost lines, runs that fail while
+looking fine, plugins failing mid-run, foreign checkpoints, and the small things.
+
+Each test drives what a user does (the ``mjrl`` command, in-process where one
+process suffices, else a real subprocess) and asserts the one line the user sees
+and that nothing checkpointed is lost. docs/reliability.md lists every case.
+"""
+
+import errno
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import mjrl.atomic
+import mjrl.tasks.pendulum
+from mjrl import checkpoint, cli, registry
+from mjrl.config import TrainConfig, load_toml
+from mjrl.errors import RunDirError
+from mjrl.learner import load_learner
+from mjrl.rundir import LOCK, RunLock
+from mjrl.tasks.pendulum import PendulumSwingup
+from mjrl.train import Callback, train
+from mjrl.viz import readback
+
+TINY = ["--batch-episodes", "4", "--horizon", "20", "--threads", "1", "--eval-episodes", "2",
+        "--record-episodes", "0", "--no-progress"]
+PENDULUM_XML = Path(mjrl.tasks.pendulum.__file__).with_name("pendulum.xml")
+
+
+def tiny(**kw) -> TrainConfig:
+    base = dict(task="pendulum-swingup", iterations=2, batch_episodes=4, horizon=20, threads=1,
+                eval_episodes=2, record_episodes=0)
+    return TrainConfig(**{**base, **kw})
+
+
+@pytest.fixture
+def mjrl_main(tmp_path, monkeypatch, capsys):
+    """Run ``mjrl ARGS`` in-process in tmp_path; returns (status, stderr lines, stdout)."""
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args):
+        capsys.readouterr()
+        try:
+            code = cli.main([str(a) for a in args])
+        except SystemExit as exc:  # argparse's own errors
+            code = exc.code
+        out = capsys.readouterr()
+        return code, [line for line in out.err.splitlines() if line.strip()], out.out
+
+    return run
+
+
+def one_line_error(result, *needles) -> str:
+    code, lines = result[:2]
+    assert code == 2, (code, lines)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("mjrl: error: "), lines
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+# --- test tasks -----------------------------------------------------------------------
+
+class FaultyPendulum(PendulumSwingup):
+    """A pendulum plugin whose hook ``fault`` (set by a test) misbehaves only where
+    `Task.validate` does not look: late in an episode, or for batches other than 2."""
+
+    name = "test-faulty-pendulum"
+    xml = str(PENDULUM_XML)
+    fault = None
+
+    def initial_state(self, rng, n):
+        if self.fault == "initial_state":
+            return np.zeros((2, 1)), np.zeros((2, 1))  # right for n = 2 only
+        return super().initial_state(rng, n)
+
+    def observe(self, state):
+        if self.fault == "observe" and state.step >= 50:
+            raise RuntimeError("sensor lost")
+        return super().observe(state)
+
+    def cost(self, state, action):
+        cost = super().cost(state, action)
+        return cost + 1e300 if self.fault == "cost" else cost
+
+    def terminal(self, state):
+        return np.zeros(2, dtype=bool) if self.fault == "terminal" else None
+
+    def applied_control(self, action):
+        return action[:2] if self.fault == "applied_control" else action
+
+
+class GearedPendulum(PendulumSwingup):
+    """A plugin whose motor has gear 1e12: every episode diverges in its first step."""
+
+    name = "test-geared-pendulum"
+    xml = PENDULUM_XML.read_text().replace('gear="2"', 'gear="1e12"')
+
+
+@pytest.fixture(autouse=True)
+def _test_tasks():
+    for cls in (FaultyPendulum, GearedPendulum):
+        registry.register(cls, source="test")
+
+
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans():
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(30)
+
+
+def mjrl_process(cwd: Path, *args, name="proc") -> subprocess.Popen:
+    """The real ``mjrl`` command in a subprocess; its output goes to files."""
+    out, err = open(cwd / f"{name}.out", "w"), open(cwd / f"{name}.err", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "mjrl.cli", *map(str, args)], cwd=cwd,
+                            stdout=out, stderr=err, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc.stderr_path = cwd / f"{name}.err"
+    _STARTED.append(proc)
+    return proc
+
+
+def wait_until(predicate, proc, timeout=300.0, what=""):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if proc.poll() is not None:
+            raise AssertionError(f"process ended ({proc.returncode}) before {what}: "
+                                 + proc.stderr_path.read_text()[-2000:])
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.01)
+
+
+def checkpoint_iteration(run: Path) -> int | None:
+    try:
+        return int(torch.load(run / "checkpoint.pt", weights_only=True)["iteration"])
+    except Exception:
+        return None
+
+
+def metrics_iterations(run: Path) -> list[int]:
+    return [json.loads(x)["iteration"] for x in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+@contextmanager
+def tmpfs(path: Path, size: str, *options: str):
+    """A real, small file system at ``path`` (root and mount needed, else the test skips)."""
+    path.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a tmpfs needs root")
+    opts = ",".join([f"size={size}", *options])
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {proc.stderr.strip()}")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+# --- 1. one process per run directory ---------------------------------------------------
+
+def test_a_run_in_use_is_refused_at_once_and_a_dead_holder_does_not_block(mjrl_main, tmp_path):
+    run = tmp_path / "run"
+    proc = mjrl_process(tmp_path, "train", "pendulum-swingup", "--out", "run",
+                        "--iterations", 100_000, "--checkpoint-every", 1, *TINY)
+    wait_until(lambda: checkpoint_iteration(run) is not None, proc, what="a checkpoint")
+    holder = f"run directory run is in use by process {proc.pid} (mjrl train pendulum-swingup"
+    for args in (("train", "--resume", "run", "--iterations", 100_001),
+                 ("train", "pendulum-swingup", "--out", "run", "--overwrite", *TINY)):
+        t0 = time.monotonic()
+        one_line_error(mjrl_main(*args), holder, "one process at a time may write a run")
+        assert time.monotonic() - t0 < 20  # at once: no iteration was run
+    assert proc.poll() is None  # the holder goes on, untouched
+    # Reading a run that is being written works: the checkpoint is always whole, the
+    # metrics are read up to the checkpoint's iteration.
+    code, lines, out = mjrl_main("eval", "run", "--episodes", 2)
+    assert code == 0 and "deterministic policy" in out, lines
+    code, lines, out = mjrl_main("record", "run", "--episodes", 1, "--out", "now.rrd")
+    assert code == 0 and readback.verify(tmp_path / "now.rrd").returncode == 0, lines
+    os.kill(proc.pid, signal.SIGKILL)  # the kernel releases a dead holder's lock
+    proc.wait(30)
+    done = checkpoint_iteration(run)
+    code, lines, _ = mjrl_main("train", "--resume", "run", "--iterations", done + 1,
+                               "--no-progress")
+    assert code == 0, lines
+    assert metrics_iterations(run) == list(range(1, done + 2))
+
+
+def test_run_lock_is_exclusive_and_released(tmp_path):
+    with RunLock(tmp_path):
+        with pytest.raises(RunDirError, match=f"is in use by process {os.getpid()} "):
+            RunLock(tmp_path).acquire()
+        with pytest.raises(RunDirError, match="is in use by process"):
+            train(tiny(), tmp_path, overwrite=True, progress=False)
+    RunLock(tmp_path).acquire().release()  # free again
+    assert (tmp_path / LOCK).exists()
+
+
+def test_temporary_files_are_per_process_and_stale_ones_go(tmp_path):
+    target = tmp_path / "checkpoint.pt"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / f".checkpoint.pt.{dead.pid}.tmp"
+    older = tmp_path / f".checkpoint.pt.{dead.pid}.0.tmp"  # the recorder's former name
+    live = tmp_path / f".checkpoint.pt.{os.getppid()}.tmp"  # a process that is running
+    for f in (stale, older, live):
+        f.write_bytes(b"half")
+    assert mjrl.atomic.temporary(target).name == f".checkpoint.pt.{os.getpid()}.tmp"
+    mjrl.atomic.write_bytes(target, b"whole")
+    assert target.read_bytes() == b"whole"
+    assert not stale.exists() and not older.exists() and live.exists()
+
+
+# --- 2. a full disk ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("size,fails", [
+    ("4k", "could not write R/config.toml: No space left on device"),
+    ("160k", "could not write checkpoint R/checkpoint.pt: No space left on device; the "
+             "previous checkpoint is intact"),
+    ("400k", "could not write R/episodes.rrd: No space left on device; the checkpoint in it "
+             "is intact"),
+])
+def test_full_disk_is_one_line_and_keeps_every_file_whole(mjrl_main, tmp_path, monkeypatch,
+                                                          size, fails):
+    """A real tmpfs of ``size``: 4k fills at config.toml, 160k at the second checkpoint,
+    400k at the recording of the final policy (the default)."""
+    with tmpfs(tmp_path / "disk", size):
+        monkeypatch.chdir(tmp_path / "disk")
+        code, lines, _ = mjrl_main("train", "pendulum-swingup", "--out", "R", "--iterations", 4,
+                                   "--checkpoint-every", 2, "--batch-episodes", 4,
+                                   "--threads", 1, "--no-progress")
+        assert code == 2 and len(lines) == 1 and lines[0].startswith("mjrl: error: "), lines
+        assert fails in lines[0]
+        run = tmp_path / "disk" / "R"
+        assert not list(run.glob("*.tmp"))
+        if (run / "config.toml").exists():  # whole, or not there
+            assert load_toml(run / "config.toml").task == "pendulum-swingup"
+        if (run / "checkpoint.pt").exists():
+            assert load_learner(run).iteration in (2, 4)
+        assert not (run / "episodes.rrd").exists()
+        monkeypatch.chdir(tmp_path)  # out of the file system before it goes
+
+
+class FullDiskFor:
+    """`mjrl.atomic`'s open for one file name: it takes ``budget`` bytes, then ENOSPC."""
+
+    def __init__(self, name: str, budget: int = 100):
+        self.name, self.budget = name, budget
+
+    def __call__(self, path, mode):
+        fh = open(path, mode)
+        if not Path(path).name.startswith(f".{self.name}."):
+            return fh
+        budget = self.budget
+
+        class Full:
+            def write(self, data):
+                fh.write(bytes(data)[:budget])
+                raise OSError(errno.ENOSPC, "No space left on device")
+
+            def __getattr__(self, attr):
+                return getattr(fh, attr)
+
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *exc):
+                fh.close()
+
+        return Full()
+
+
+def test_recording_on_a_full_disk_is_the_run_dir_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(mjrl.atomic, "open", FullDiskFor("episodes.rrd"), raising=False)
+    with pytest.raises(RunDirError) as info:
+        train(tiny(record_episodes=1), tmp_path / "run", progress=False)
+    assert str(info.value) == (
+        f"could not write {tmp_path / 'run' / 'episodes.rrd'}: No space left on device; the "
+        f"checkpoint in it is intact: free disk space or fix the directory, then continue "
+        f"with `mjrl train --resume {tmp_path / 'run'}`")
+    assert checkpoint_iteration(tmp_path / "run") == 2
+    assert not list((tmp_path / "run").glob("*.tmp"))
+
+
+def test_exit_path_never_replaces_the_error_being_raised(tmp_path, monkeypatch):
+    """The checkpoint hits the full disk first; the recorder's flush on the way out
+    fails too, and the user still sees the checkpoint's error."""
+    full_checkpoint, full_recording = FullDiskFor("checkpoint.pt"), FullDiskFor("episodes.rrd")
+
+    class FillAfterFirstIteration(Callback):
+        def on_iteration(self, trainer, metrics):
+            monkeypatch.setattr(mjrl.atomic, "open",
+                                lambda p, mode: full_recording(p, mode)
+                                if ".episodes.rrd." in str(p) else full_checkpoint(p, mode),
+                                raising=False)
+
+    with pytest.raises(checkpoint.CheckpointError, match="could not write checkpoint"):
+        train(tiny(record_episodes=1, checkpoint_every=1), tmp_path / "run", progress=False,
+              callbacks=[FillAfterFirstIteration()])
+
+
+def test_config_toml_is_written_atomically(tmp_path, monkeypatch):
+    monkeypatch.setattr(mjrl.atomic, "open", FullDiskFor("config.toml", 50), raising=False)
+    with pytest.raises(RunDirError, match="could not write .*config.toml: No space left"):
+        train(tiny(), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run" / "config.toml").exists()  # no half file
+    assert not list((tmp_path / "run").glob("*.tmp"))

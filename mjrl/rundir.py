@@ -222,6 +222,13 @@ class MetricsLog:
             self._fh.write(json.dumps(metrics) + "\n")
             self._fh.flush()
 
+    def sync(self) -> None:
+        """Flush the lines to disk (before a checkpoint that counts them)."""
+        if self._fh is not None:
+            with writing(self.path):
+                self._fh.flush()
+                os.fsync(self._fh.fileno())
+
     def close(self) -> None:
         if self._fh is not None:
             try:
@@ -231,23 +238,31 @@ class MetricsLog:
             self._fh = None
 
     def truncate(self, iteration: int) -> list[dict]:
-        """Keep the lines of iterations 1..``iteration``; drop later and torn lines.
+        """Keep the lines of iterations 1..``iteration``; drop later and unreadable lines.
 
         A run killed after its checkpoint at ``iteration`` may have logged
         more iterations (or half a line); the resumed run redoes those, so
-        they go. Returns the records kept.
+        they go. An unreadable line (torn, or damaged) is dropped on its own:
+        the good lines after it stay. Returns the records kept, one per
+        iteration, in the file's order; ``self.unreadable`` counts the lines
+        dropped as unreadable.
         """
         kept: list[dict] = []
+        seen: set[int] = set()
+        self.unreadable = 0
         if self.path.exists():
-            for line in self.path.read_text(errors="replace").splitlines():
+            with writing(self.path):
+                text = self.path.read_text(errors="replace")
+            for line in text.splitlines():
                 try:
                     record = json.loads(line)
                     it = int(record["iteration"])
-                except (ValueError, KeyError, TypeError):
-                    break  # a torn last line: the process died while writing it
-                if it > iteration:
-                    break
-                kept.append(record)
+                except (ValueError, KeyError, TypeError, IndexError, OverflowError):
+                    self.unreadable += bool(line.strip())
+                    continue
+                if 1 <= it <= iteration and it not in seen:
+                    seen.add(it)
+                    kept.append(record)
         with writing(self.path):
             atomic.write_text(self.path, "".join(json.dumps(r) + "\n" for r in kept))
         return kept

@@ -275,7 +275,12 @@ class Trainer:
             self.save_checkpoint()
 
     def save_checkpoint(self) -> None:
-        """Write everything needed to continue the run, atomically."""
+        """Write everything needed to continue the run, atomically.
+
+        ``metrics.jsonl`` is flushed to disk first, so a checkpoint never counts
+        lines that a power cut could take back.
+        """
+        self.log.sync()
         payload = self.learner.state_dict()
         payload["progress"] = {
             "env_steps": self.env_steps,
@@ -369,12 +374,34 @@ def _resume(run_dir: Path, path: Path, overrides: dict, progress: bool,
     learner = build(cfg)
     learner.load_state_dict(payload)
     check_writable(run_dir)
-    history = MetricsLog(run_dir / "metrics.jsonl").truncate(learner.iteration)
-    write_config(run_dir, cfg)
+    log = MetricsLog(run_dir / "metrics.jsonl")
+    history = log.truncate(learner.iteration)
     counters = payload.get("progress") or {"env_steps": sum(m["env_steps_iter"] for m in history)}
+    _warn_missing_metrics(log, history, int(counters.get("metrics_lines", learner.iteration)),
+                          learner.iteration)
+    write_config(run_dir, cfg)
     callbacks = [*callbacks, RecorderCallback(run_dir, learner, history)]
     return Trainer(learner, run_dir, progress=progress, callbacks=callbacks, history=history,
                    counters=counters).run()
+
+
+def _warn_missing_metrics(log: MetricsLog, history: list[dict], expected: int,
+                          iteration: int) -> None:
+    """Say so when ``metrics.jsonl`` holds fewer intact lines than the checkpoint counted:
+    the run goes on (the checkpoint is what it continues from), without those lines."""
+    if len(history) >= expected:
+        return
+    have = {int(r["iteration"]) for r in history}
+    missing = [i for i in range(1, iteration + 1) if i not in have]
+    listed = ", ".join(map(str, missing[:5])) + (f", ... ({len(missing)} in all)"
+                                                 if len(missing) > 5 else "")
+    unreadable = (f"; {log.unreadable} unreadable line{'s' * (log.unreadable != 1)} dropped"
+                  if log.unreadable else "")
+    sys.stderr.write(
+        f"mjrl: warning: {log.path} holds {len(history)} intact lines of the {expected} its "
+        f"checkpoint counted (missing: iteration{'s' * (len(missing) != 1)} {listed}"
+        f"{unreadable}); the run continues without them\n")
+    sys.stderr.flush()
 
 
 def _progress(total: int, enabled: bool, initial: int = 0, unit: str = "it"):

@@ -29,7 +29,7 @@ from mjrl.errors import RunDirError
 from mjrl.learner import load_learner
 from mjrl.rundir import LOCK, RunLock
 from mjrl.tasks.pendulum import PendulumSwingup
-from mjrl.train import Callback, train
+from mjrl.train import Callback, resume, train
 from mjrl.viz import readback
 
 TINY = ["--batch-episodes", "4", "--horizon", "20", "--threads", "1", "--eval-episodes", "2",
@@ -323,3 +323,46 @@ def test_config_toml_is_written_atomically(tmp_path, monkeypatch):
         train(tiny(), tmp_path / "run", progress=False)
     assert not (tmp_path / "run" / "config.toml").exists()  # no half file
     assert not list((tmp_path / "run").glob("*.tmp"))
+
+
+# --- 3. metrics.jsonl on resume -----------------------------------------------------------
+
+def test_metrics_are_flushed_to_disk_before_each_checkpoint(tmp_path, monkeypatch):
+    synced = []
+    real = os.fsync
+
+    def fsync(fd):
+        synced.append(Path(os.readlink(f"/proc/self/fd/{fd}")).name)
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    train(tiny(iterations=3, checkpoint_every=1), tmp_path / "run", progress=False)
+    order = [n for n in synced if n in ("metrics.jsonl", f".checkpoint.pt.{os.getpid()}.tmp")]
+    assert order == ["metrics.jsonl", f".checkpoint.pt.{os.getpid()}.tmp"] * 4  # 3 + final
+
+
+def test_resume_keeps_good_lines_after_a_bad_one_and_warns_of_lost_ones(tmp_path, capsys):
+    run = tmp_path / "run"
+    train(tiny(iterations=4, checkpoint_every=2), run, progress=False)
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    # the repro: a file cut to its first two lines
+    (run / "metrics.jsonl").write_text("\n".join(lines[:2]) + "\n")
+    capsys.readouterr()
+    resume(run, {"iterations": 6}, progress=False)
+    assert capsys.readouterr().err.splitlines()[0] == (
+        f"mjrl: warning: {run / 'metrics.jsonl'} holds 2 intact lines of the 4 its checkpoint "
+        "counted (missing: iterations 3, 4); the run continues without them")
+    assert metrics_iterations(run) == [1, 2, 5, 6]
+    # one damaged line in the middle: the good lines after it stay
+    train(tiny(iterations=4, checkpoint_every=2), run, overwrite=True, progress=False)
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    lines[1] = '{"iteration": 2, "cost_mean": 1.0, "tor'
+    (run / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    resume(run, {"iterations": 5}, progress=False)
+    assert "(missing: iteration 2; 1 unreadable line dropped)" in capsys.readouterr().err
+    assert metrics_iterations(run) == [1, 3, 4, 5]
+    # the next resume finds every line its checkpoint counted: no warning
+    resume(run, {"iterations": 6}, progress=False)
+    assert "warning" not in capsys.readouterr().err
+    assert metrics_iterations(run) == [1, 3, 4, 5, 6]

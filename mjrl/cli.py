@@ -224,7 +224,12 @@ def cmd_train(args) -> int:
           f"last iteration {last['cost_mean']:.3f} ({last['env_steps']:,} env steps, "
           f"{last['wall_seconds']:.0f} s)")
     print(f"deterministic policy over {cfg.eval_episodes} episodes: "
-          f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}")
+          f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}"
+          + (f" ({result.eval_diverged} diverged)" if result.eval_diverged else ""))
+    diverged = sum(int(m["diverged"]) for m in result.metrics)
+    skipped = sum(bool(m["skipped_update"]) for m in result.metrics)
+    print(f"diverged episodes: {diverged} of {len(result.metrics) * cfg.batch_episodes}; "
+          f"skipped updates: {skipped} of {len(result.metrics)} iterations")
     if "score_mean" in last:
         print(f"{result.learner.task.benchmark} score (mean episode return): "
               f"last iteration {last['score_mean']:.3f}")

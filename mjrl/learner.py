@@ -27,6 +27,7 @@ from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianPolicy, make_policy
 from mjrl.reinforce import (
     NPGSettings,
+    finite_update,
     make_optimizer,
     npg_update,
     set_step_size,
@@ -196,11 +197,19 @@ def iteration_step(learner: Learner, sampler, env_steps: int = 0) -> dict:
     step_size = (cfg.npg_delta if cfg.optimizer == "npg" else cfg.lr) * step_size_factor(
         cfg.lr_schedule, done, total)
     set_step_size(learner.optimizer, step_size)
-    if cfg.optimizer == "npg":
-        stats = npg_update(learner.policy, learner.optimizer, traj, weights)
+    if traj.env_steps == 0:  # every episode diverged at its first step: nothing to learn
+        stats = {"loss": float("nan"), "grad_norm": float("nan"), "skipped": True}
+        skip_reason = "no_env_step"
     else:
-        stats = update(learner.policy, learner.optimizer, traj, weights,
-                       cfg.max_grad_norm or None)
+        if cfg.optimizer == "npg":
+            def step():
+                return npg_update(learner.policy, learner.optimizer, traj, weights)
+        else:
+            def step():
+                return update(learner.policy, learner.optimizer, traj, weights,
+                              cfg.max_grad_norm or None)
+        stats = finite_update(step, learner.policy, learner.optimizer)
+        skip_reason = "parameters" if stats.get("nonfinite_parameters") else "gradient"
     ctg = learner.baseline.targets(traj)
     ev = explained_variance(baseline, ctg, traj.mask)
     if not stats["skipped"]:  # a batch with a non-finite gradient teaches nothing
@@ -225,6 +234,9 @@ def iteration_step(learner: Learner, sampler, env_steps: int = 0) -> dict:
         "step_size": step_size,
         **({"kl": stats["kl"]} if "kl" in stats else {}),
         "skipped_update": stats["skipped"],
+        # why: "gradient" (a non-finite loss or gradient), "parameters" (the update
+        # made them non-finite) or "no_env_step" (no finite step in the batch)
+        **({"skip_reason": skip_reason} if stats["skipped"] else {}),
         "log_std_mean": learner.policy.mean_log_std(traj.obs),
         "explained_variance": ev,
         "sample_seconds": t_sample,

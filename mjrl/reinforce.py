@@ -32,6 +32,7 @@ delta) at an iteration, constant, linear to 0 or cosine over the run.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import torch
@@ -160,6 +161,24 @@ def update(policy, optimizer: torch.optim.Optimizer, traj: Trajectories,
         torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
     optimizer.step()
     return {"loss": loss_value, "grad_norm": grad_norm, "skipped": False}
+
+
+def finite_update(step, policy, optimizer) -> dict:
+    """Run ``step()``, an update of ``policy`` returning `update`'s statistics; if it
+    leaves a parameter non-finite (a finite gradient times a huge step size), put the
+    parameters and the optimizer's state back as they were and report it skipped,
+    with ``nonfinite_parameters``. So the parameters are finite after every update."""
+    params = list(policy.parameters())
+    saved = [p.detach().clone() for p in params]
+    state = copy.deepcopy(optimizer.state_dict())
+    stats = step()
+    if stats["skipped"] or all(bool(torch.isfinite(p).all()) for p in params):
+        return stats
+    with torch.no_grad():
+        for p, value in zip(params, saved, strict=True):
+            p.copy_(value)
+    optimizer.load_state_dict(state)
+    return {**stats, "skipped": True, "nonfinite_parameters": True}
 
 
 # -- the natural policy gradient ------------------------------------------------------

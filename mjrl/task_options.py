@@ -56,6 +56,10 @@ from mjrl.task import Task
 
 OBS_MODELS = ("task", "full", "positions")
 RANDOMIZABLE = ("mass", "damping", "length")
+# The largest noise an option takes. A noise this large already swamps any
+# observation or blows up the physics at once; beyond it, the arithmetic itself
+# overflows (inf), which would look like a task's fault or an empty batch.
+MAX_NOISE = 1e6
 
 
 @dataclass(frozen=True)
@@ -74,12 +78,12 @@ class TaskOptions:
 
         if self.obs not in OBS_MODELS:
             bad("obs", "choose one of " + ", ".join(OBS_MODELS))
-        if not self.obs_noise >= 0:
-            bad("obs_noise", "it must be 0 or more (a standard deviation)")
+        if not 0 <= self.obs_noise <= MAX_NOISE:
+            bad("obs_noise", f"it must lie in [0, {MAX_NOISE:g}] (a standard deviation)")
         if not 0 <= self.actuator_failure <= 1:
             bad("actuator_failure", "it must be a probability in [0, 1]")
-        if not self.process_noise >= 0:
-            bad("process_noise", "it must be 0 or more (a noise intensity)")
+        if not 0 <= self.process_noise <= MAX_NOISE:
+            bad("process_noise", f"it must lie in [0, {MAX_NOISE:g}] (a noise intensity)")
         for key, r in self.randomize.items():
             if key not in RANDOMIZABLE:
                 raise ConfigError(f"task option randomize.{key} is unknown: choose one of "

@@ -39,6 +39,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import torch
+
 from mjrl import checkpoint
 from mjrl.config import TrainConfig
 from mjrl.errors import (
@@ -72,6 +74,7 @@ class TrainResult:
     metrics: list[dict] = field(default_factory=list)
     eval_cost_mean: float = math.nan
     eval_cost_std: float = math.nan
+    eval_diverged: int = 0
     learner: Learner | None = None
 
 
@@ -258,28 +261,34 @@ class Trainer:
         for cb in self.callbacks:
             cb.on_iteration(self, m)
         if m["skipped_update"]:
-            bar.write(f"mjrl: iteration {learner.iteration}: non-finite loss ({m['loss']}) or "
-                      f"gradient norm ({m['grad_norm']}); update skipped "
-                      f"({self.consecutive_skips} in a row, limit {cfg.max_skipped_updates})",
-                      file=sys.stderr)
+            reason = m.get("skip_reason", "gradient")
+            bar.write(f"mjrl: iteration {learner.iteration}: {_skip_text(reason, m)}; update "
+                      f"skipped ({self.consecutive_skips} in a row, limit "
+                      f"{cfg.max_skipped_updates})", file=sys.stderr)
             if self.consecutive_skips >= cfg.max_skipped_updates:
-                kept = ("no checkpoint was written yet" if self.checkpoint_iteration is None
-                        else f"the last good checkpoint is {self.checkpoint_path} "
-                        f"(iteration {self.checkpoint_iteration})")
-                raise TrainingError(
-                    f"{self.consecutive_skips} consecutive updates had a non-finite loss or "
-                    f"gradient; stopping: {kept}. Try a lower --lr or a --max-grad-norm, "
-                    "in a new run"
-                )
+                raise TrainingError(f"{_stop_text(reason, self.consecutive_skips)}; stopping: "
+                                    f"{self._kept()}. {SKIP_ADVICE[reason]}")
         elif learner.iteration % cfg.checkpoint_every == 0:
             self.save_checkpoint()
+
+    def _kept(self) -> str:
+        return ("no checkpoint was written yet" if self.checkpoint_iteration is None
+                else f"the last good checkpoint is {self.checkpoint_path} "
+                f"(iteration {self.checkpoint_iteration})")
 
     def save_checkpoint(self) -> None:
         """Write everything needed to continue the run, atomically.
 
         ``metrics.jsonl`` is flushed to disk first, so a checkpoint never counts
-        lines that a power cut could take back.
+        lines that a power cut could take back. A learner whose parameters or
+        statistics are not finite is never written: the last good checkpoint stays.
         """
+        bad = _nonfinite(self.learner)
+        if bad:
+            raise TrainingError(
+                f"iteration {self.learner.iteration}: the {bad} became non-finite; stopping "
+                f"without checkpointing it: {self._kept()}. Try a lower --lr, --baseline-lr "
+                "or a --max-grad-norm, in a new run")
         self.log.sync()
         payload = self.learner.state_dict()
         payload["progress"] = {
@@ -299,7 +308,44 @@ class Trainer:
         ev = evaluate(learner, cfg.eval_episodes, threads=threads)
         result.eval_cost_mean = float(ev.episode_cost.mean())
         result.eval_cost_std = float(ev.episode_cost.std(unbiased=False))
+        result.eval_diverged = int(ev.diverged.sum())
         return result
+
+
+def _skip_text(reason: str, m: dict) -> str:
+    if reason == "no_env_step":
+        return "no finite env step (every episode diverged at its first step)"
+    if reason == "parameters":
+        return (f"the update made the parameters non-finite (loss {m['loss']}, gradient norm "
+                f"{m['grad_norm']}); they are restored")
+    return f"non-finite loss ({m['loss']}) or gradient norm ({m['grad_norm']})"
+
+
+def _stop_text(reason: str, k: int) -> str:
+    if reason == "no_env_step":
+        return (f"{k} consecutive iterations had no finite env step (every episode diverged "
+                "at its first step)")
+    if reason == "parameters":
+        return f"{k} consecutive updates made the parameters non-finite"
+    return f"{k} consecutive updates had a non-finite loss or gradient"
+
+
+SKIP_ADVICE = {
+    "gradient": "Try a lower --lr or a --max-grad-norm, in a new run",
+    "parameters": "Try a lower --lr or a --max-grad-norm, in a new run",
+    "no_env_step": "The physics diverges at once: check the task's --task-option values "
+                   "and its model (actuator gears, masses, time step), in a new run",
+}
+
+
+def _nonfinite(learner: Learner) -> str:
+    """Which of the learner's parameters and statistics hold a non-finite value ('' if none)."""
+    parts = {"policy parameters": learner.policy.state_dict(),
+             "baseline parameters": learner.baseline.state_dict(),
+             "observation statistics": learner.normalizer.state_dict()}
+    return ", ".join(name for name, sd in parts.items()
+                     if any(isinstance(v, torch.Tensor) and v.is_floating_point()
+                            and not bool(torch.isfinite(v).all()) for v in sd.values()))
 
 
 def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: bool = False,

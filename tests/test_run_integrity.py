@@ -25,8 +25,8 @@ import mjrl.atomic
 import mjrl.tasks.pendulum
 from mjrl import checkpoint, cli, registry
 from mjrl.config import TrainConfig, load_toml
-from mjrl.errors import RunDirError
-from mjrl.learner import load_learner
+from mjrl.errors import RunDirError, TrainingError
+from mjrl.learner import build, load_learner
 from mjrl.rundir import LOCK, RunLock
 from mjrl.tasks.pendulum import PendulumSwingup
 from mjrl.train import Callback, resume, train
@@ -366,3 +366,67 @@ def test_resume_keeps_good_lines_after_a_bad_one_and_warns_of_lost_ones(tmp_path
     resume(run, {"iterations": 6}, progress=False)
     assert "warning" not in capsys.readouterr().err
     assert metrics_iterations(run) == [1, 3, 4, 5, 6]
+
+
+# --- 4. runs that fail while looking fine -------------------------------------------------
+
+def test_absurd_task_options_are_refused(mjrl_main):
+    one_line_error(mjrl_main("train", "pendulum-swingup", "--iterations", 2, *TINY,
+                             "--task-option", "process_noise=1e300"),
+                   "task option process_noise = 1e+300 is invalid: it must lie in [0, 1e+06]")
+    one_line_error(mjrl_main("train", "pendulum-swingup", "--iterations", 2, *TINY,
+                             "--task-option", "obs_noise=inf"),
+                   "task option obs_noise = inf is invalid")
+
+
+def test_a_batch_without_a_finite_step_is_a_skipped_update(mjrl_main, tmp_path):
+    code, lines, out = mjrl_main("train", GearedPendulum.name, "--out", "run", "--iterations", 2,
+                                 *TINY)
+    assert code == 0
+    assert lines == [f"mjrl: iteration {i}: no finite env step (every episode diverged at "
+                     f"its first step); update skipped ({i} in a row, limit 5)" for i in (1, 2)]
+    assert "diverged episodes: 8 of 8; skipped updates: 2 of 2 iterations" in out
+    rows = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["skip_reason"] for r in rows] == ["no_env_step"] * 2
+    # the checkpoint holds the untouched initial policy
+    initial = build(load_learner(tmp_path / "run").config).policy.state_dict()
+    for k, v in load_learner(tmp_path / "run").policy.state_dict().items():
+        assert torch.equal(v, initial[k]), k
+    code, lines, _ = mjrl_main("train", GearedPendulum.name, "--out", "stop", "--iterations", 9,
+                               "--max-skipped-updates", 2, *TINY)
+    assert code == 2 and lines[-1] == (
+        "mjrl: error: 2 consecutive iterations had no finite env step (every episode diverged "
+        "at its first step); stopping: no checkpoint was written yet. The physics diverges at "
+        "once: check the task's --task-option values and its model (actuator gears, masses, "
+        "time step), in a new run")
+
+
+def test_an_update_to_non_finite_parameters_is_skipped_and_undone(mjrl_main, tmp_path):
+    code, lines, out = mjrl_main("train", "point-mass-reach", "--out", "run", "--iterations", 3,
+                                 "--checkpoint-every", 1, "--lr", "1e308", *TINY)
+    assert code == 0, lines
+    assert lines[0].startswith("mjrl: iteration 1: the update made the parameters non-finite")
+    assert lines[0].endswith("they are restored; update skipped (1 in a row, limit 5)")
+    assert "skipped updates: 3 of 3 iterations" in out
+    payload = checkpoint.load(tmp_path / "run")
+    assert all(torch.isfinite(v).all() for v in payload["policy"].values())
+    assert payload["optimizer"]["state"] == {}  # Adam's moments were put back too
+    initial = build(load_learner(tmp_path / "run").config).policy.state_dict()
+    assert all(torch.equal(v, initial[k]) for k, v in payload["policy"].items())
+
+
+def test_a_non_finite_learner_is_never_checkpointed(tmp_path):
+    class PoisonBaseline(Callback):
+        def on_iteration(self, trainer, metrics):
+            if metrics["iteration"] == 2:
+                with torch.no_grad():
+                    next(trainer.learner.baseline.parameters()).fill_(float("nan"))
+
+    with pytest.raises(TrainingError) as info:
+        train(tiny(iterations=4, checkpoint_every=1), tmp_path / "run", progress=False,
+              callbacks=[PoisonBaseline()])
+    assert str(info.value).startswith(
+        "iteration 2: the baseline parameters became non-finite; stopping without "
+        f"checkpointing it: the last good checkpoint is {tmp_path / 'run' / 'checkpoint.pt'} "
+        "(iteration 1)")
+    assert checkpoint_iteration(tmp_path / "run") == 1

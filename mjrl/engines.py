@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from mjrl.errors import ConfigError
+from mjrl.errors import ConfigError, PluginError
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -40,6 +40,32 @@ DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+
+
+def applied_inputs(task, action: np.ndarray, n: int, nu: int, nv: int):
+    """The task's hooks for one control step, held to their contract: the control
+    ``[n, nu]`` (``Task.applied_control``) and the forces ``[n, frame_skip, nv]`` or
+    None (``Task.applied_force``). A wrong shape, or an exception inside a hook, is
+    a `PluginError` naming the task and the hook."""
+    hook = "applied_control()"
+    try:
+        u = np.asarray(task.applied_control(action), dtype=np.float64)
+        if u.shape != (n, nu):
+            raise PluginError(f"task {task.name!r}: applied_control() returned shape {u.shape}, "
+                              f"expected {(n, nu)}")
+        hook = "applied_force()"
+        force = task.applied_force(n, task.frame_skip)
+        if force is not None:
+            force = np.asarray(force, dtype=np.float64)
+            if force.shape != (n, task.frame_skip, nv):
+                raise PluginError(f"task {task.name!r}: applied_force() returned shape "
+                                  f"{force.shape}, expected {(n, task.frame_skip, nv)} or None")
+    except PluginError:
+        raise
+    except Exception as exc:
+        raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())}") from None
+    return u, force
 
 
 class RolloutEngine:
@@ -94,8 +120,7 @@ class RolloutEngine:
     def _control_input(self, action: np.ndarray) -> tuple[np.ndarray, int]:
         sim = self.sim
         task, m = sim.task, sim.model
-        u = np.asarray(task.applied_control(action), dtype=np.float64)
-        force = task.applied_force(sim.n, task.frame_skip)
+        u, force = applied_inputs(task, action, sim.n, m.nu, m.nv)
         if force is None:
             self.control[:] = u[:, None, :]
             return self.control, CONTROL_SPEC
@@ -158,8 +183,8 @@ class BatchEngine:
         sim = self.sim
         task = sim.task
         b, v, lay, x = self.batch, self.views, sim.layout, self.new_x
-        v["ctrl"][:] = task.applied_control(action)
-        force = task.applied_force(sim.n, task.frame_skip)
+        u, force = applied_inputs(task, action, sim.n, sim.model.nu, sim.model.nv)
+        v["ctrl"][:] = u
         before = b.warning[:, self.warn_idx, 1].copy()
         failed = np.zeros(sim.n, dtype=bool)
         try:
@@ -168,7 +193,6 @@ class BatchEngine:
             elif force is None:
                 b.step(ids=ids, nstep=task.frame_skip)
             else:  # per-substep qfrc_applied; ctrl stays as written into the rows
-                force = np.asarray(force, dtype=np.float64)
                 b.rollout(task.frame_skip, force if ids is None else force[ids],
                           control_spec=QFRC_SPEC, record=(), ids=ids)
         except mujoco.batch.SimulationError as exc:  # those episodes kept their state

@@ -22,7 +22,8 @@ from mjrl.lanes import Turn, run_lanes, slice_state
 from mjrl.normalizer import ObsNormalizer
 from mjrl.seeding import EpisodeSeeds
 from mjrl.sim import BatchSim
-from mjrl.trajectories import Buffers, Trajectories, absorb, canonical
+from mjrl.task import Task
+from mjrl.trajectories import FLOAT32_MAX, Buffers, Trajectories, absorb, canonical
 
 
 def sample(policy, sim: BatchSim, normalizer: ObsNormalizer,
@@ -146,36 +147,52 @@ def _run(actor, sim, normalize, state, out: dict, H: int,
     cost_raw = np.zeros((H, N))
     diverged = np.zeros((H, N), dtype=bool)  # diverged by the end of step h (sticky)
     done = np.zeros((H, N), dtype=bool)  # terminal(x_{h+1})
-    o = _observe(task, state, N, obs_dim)
-    ended = np.zeros(N, dtype=bool)  # terminated or diverged: absorbing from the next step
-    steps = 0
-    for h in range(H):
-        if stop is not None and stop.is_set():
-            break
-        if record_qpos:
-            qpos[h] = state.qpos
-        time[h] = state.time
-        raw_obs[h] = o
-        normalize(o, out=obs[h])
-        a_np = actor(torch.from_numpy(obs[h]), h).numpy()
-        act[h] = a_np
-        a_np = a_np.astype(np.float64)
-        if step_fn is None:
-            next_state = sim.step(a_np)
-        else:  # ended episodes are masked from here on: not simulated
-            next_state = step_fn(a_np, copy=False, hold=ended if ended.any() else None)
-        cost_raw[h] = _checked(task.name, task.transition_cost(state, a_np, next_state), (N,),
-                               "cost()")
-        diverged[h] = sim.diverged
-        d = task.terminal(next_state)
-        if d is not None:
-            done[h] = np.asarray(d, dtype=bool).reshape(N)
-        ended |= diverged[h] | done[h]
-        state = next_state
-        o = _observe(task, state, N, obs_dim)
-        steps += 1
-        if ended.all():  # every later step is masked: nothing is left to simulate
-            break
+    cost_name = _cost_name(task)
+    # The task hook being called and the control step it is at, for a fault's message:
+    # a hook that raises is the plugin's fault, like one returning the wrong shape.
+    hook, at = "observe()", 0
+    try:
+        o = _observe(task, state, N, obs_dim, 0)
+        ended = np.zeros(N, dtype=bool)  # terminated or diverged: absorbing from the next step
+        steps = 0
+        for h in range(H):
+            if stop is not None and stop.is_set():
+                break
+            hook = None
+            if record_qpos:
+                qpos[h] = state.qpos
+            time[h] = state.time
+            raw_obs[h] = o
+            normalize(o, out=obs[h])
+            a_np = actor(torch.from_numpy(obs[h]), h).numpy()
+            act[h] = a_np
+            a_np = a_np.astype(np.float64)
+            if step_fn is None:
+                next_state = sim.step(a_np)
+            else:  # ended episodes are masked from here on: not simulated
+                next_state = step_fn(a_np, copy=False, hold=ended if ended.any() else None)
+            hook, at = cost_name, h
+            cost_raw[h] = _checked(task.name, task.transition_cost(state, a_np, next_state),
+                                   (N,), cost_name, h)
+            diverged[h] = sim.diverged
+            hook = "terminal()"
+            d = task.terminal(next_state)
+            if d is not None:
+                done[h] = _terminal(task.name, d, N, h)
+            ended |= diverged[h] | done[h]
+            state = next_state
+            hook, at = "observe()", h + 1
+            o = _observe(task, state, N, obs_dim, h + 1)
+            steps += 1
+            if ended.all():  # every later step is masked: nothing is left to simulate
+                break
+    except PluginError:
+        raise
+    except Exception as exc:
+        if hook is None:
+            raise
+        raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())} (at control step {at})") from None
     if record_qpos:
         qpos[steps] = state.qpos
     time[steps] = state.time
@@ -218,15 +235,38 @@ def _normalizer_fn(normalizer):
     return normalize
 
 
-def _observe(task, state, n: int, obs_dim: int) -> np.ndarray:
-    o = _checked(task.name, task.observe(state), (n, obs_dim), "observe()")
-    if not np.isfinite(o).all():
-        raise PluginError(f"task {task.name!r}: observe() returned non-finite values")
+def _cost_name(task) -> str:
+    """``cost()``, or ``transition_cost()`` for a task that defines its cost over the step."""
+    base = getattr(task, "base", task)  # a task under options costs as its base does
+    return ("transition_cost()" if type(base).transition_cost is not Task.transition_cost
+            else "cost()")
+
+
+def _observe(task, state, n: int, obs_dim: int, h: int) -> np.ndarray:
+    o = _checked(task.name, task.observe(state), (n, obs_dim), "observe()", h)
+    if not np.abs(o).max(initial=0.0) <= FLOAT32_MAX:  # NaN, inf, or beyond float32
+        what = ("non-finite values" if not np.isfinite(o).all()
+                else "values beyond float32's range")
+        raise PluginError(f"task {task.name!r}: observe() returned {what} "
+                          f"(at control step {h})")
     return o
 
 
-def _checked(name: str, value, shape: tuple, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+def _checked(name: str, value, shape: tuple, what: str, h: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PluginError(f"task {name!r}: {what} returned {type(value).__name__}, not a "
+                          f"numeric array (at control step {h})") from None
     if arr.shape != shape:
-        raise PluginError(f"task {name!r}: {what} returned shape {arr.shape}, expected {shape}")
+        raise PluginError(f"task {name!r}: {what} returned shape {arr.shape}, expected {shape} "
+                          f"(at control step {h})")
     return arr
+
+
+def _terminal(name: str, value, n: int, h: int) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.shape != (n,):
+        raise PluginError(f"task {name!r}: terminal() returned shape {arr.shape}, expected "
+                          f"({n},) or None (at control step {h})")
+    return arr.astype(bool, copy=False)

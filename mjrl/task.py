@@ -172,8 +172,37 @@ class Task:
     # --- helpers ---------------------------------------------------------------
     def initial_batch(self, rng: np.random.Generator, n: int) -> State:
         """Sample initial states and run the forward pass once: a ready `State`."""
-        qpos, qvel = self.initial_state(rng, n)
+        qpos, qvel = self.checked_initial_state(rng, n)
         return forward_states(self.model, qpos, qvel, step=0)
+
+    def checked_initial_state(self, rng: np.random.Generator, n: int
+                              ) -> tuple[np.ndarray, np.ndarray]:
+        """`initial_state` held to the contract for this ``n`` (training asks for one
+        episode at a time, validation for two): ``qpos [n, nq]`` and ``qvel [n, nv]``,
+        finite. A fault, or an exception inside it, is a `PluginError` naming the task."""
+        try:
+            qpos, qvel = self.initial_state(rng, n)
+        except PluginError:
+            raise
+        except Exception as exc:
+            raise PluginError(f"task {self.name!r}: initial_state() raised "
+                              f"{type(exc).__name__}: {exc} (for {n} episodes)") from None
+        m = self.model
+        out = []
+        for what, arr, shape in (("qpos", qpos, (n, m.nq)), ("qvel", qvel, (n, m.nv))):
+            try:
+                arr = np.asarray(arr, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise PluginError(f"task {self.name!r}: initial_state() returned {what} of "
+                                  f"type {type(arr).__name__}, not a numeric array") from None
+            if arr.shape != shape:
+                raise PluginError(f"task {self.name!r}: initial_state() returned {what} of "
+                                  f"shape {arr.shape}, expected {shape}")
+            if not np.isfinite(arr).all():
+                raise PluginError(f"task {self.name!r}: initial_state() returned non-finite "
+                                  f"{what}")
+            out.append(arr)
+        return out[0], out[1]
 
     def benchmark_return(self, episode_cost: np.ndarray, episode_length: np.ndarray):
         """The mirrored benchmark's return of each episode, ``[N]``, or None.
@@ -246,13 +275,7 @@ class Task:
         if m.nu < 1:
             fail("its model has no actuators; add an <actuator> to the MJCF")
         rng = np.random.default_rng(0)
-        qpos, qvel = call("initial_state()", self.initial_state, rng, n)
-        for what, arr, shape in (("qpos", qpos, (n, m.nq)), ("qvel", qvel, (n, m.nv))):
-            arr = np.asarray(arr)
-            if arr.shape != shape:
-                fail(f"initial_state() returned {what} of shape {arr.shape}, expected {shape}")
-            if not np.isfinite(arr).all():
-                fail(f"initial_state() returned non-finite {what}")
+        self.checked_initial_state(rng, n)
         state = call("initial_batch()", self.initial_batch, np.random.default_rng(0), n)
         obs = self._check_array("observe()", call("observe()", self.observe, state), None, n)
         low, high = self.action_bounds

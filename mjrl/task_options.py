@@ -222,7 +222,7 @@ class OptionsTask(Task):
     def initial_batch(self, rng: np.random.Generator, n: int) -> State:
         """Base initial states; then a fresh option generator (drawn from ``rng``)
         and, with ``randomize``, one model per episode."""
-        qpos, qvel = self.base.initial_state(rng, n)
+        qpos, qvel = self.base.checked_initial_state(rng, n)
         self.rng = np.random.default_rng(int(rng.integers(2**63)))
         models = self.episode_models(n) if any(self.options.randomize.values()) else None
         return forward_states(self.model, qpos, qvel, step=0, models=models)

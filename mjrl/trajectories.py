@@ -16,6 +16,9 @@ import torch
 
 from mjrl.errors import PluginError
 
+# Learning data is float32: a larger value would turn into inf in its buffers.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
 
 @dataclass
 class Trajectories:
@@ -109,8 +112,13 @@ def absorb(task, cost_raw, diverged, done, out) -> np.ndarray:
     if ended.any():
         first[ended] = ends[:, ended].argmax(0)
     running = ~diverged & (np.arange(H)[:, None] <= first[None, :])
-    if not np.isfinite(cost_raw[running]).all():
-        raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
+    ok = np.abs(cost_raw) <= FLOAT32_MAX  # NaN, inf and beyond float32 are not
+    if not ok[running].all():
+        h, n = np.argwhere(running & ~ok)[0]
+        value = cost_raw[h, n]
+        what = "non-finite values" if not np.isfinite(value) else "values beyond float32's range"
+        raise PluginError(f"task {task.name!r}: cost() returned {what} ({value:g} at control "
+                          f"step {h})")
     out["mask"][:H] = running
     out["cost"][:H] = np.where(running, cost_raw, 0.0)
     out["terminated"][:] = ends.any(0)

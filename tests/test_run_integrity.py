@@ -25,7 +25,7 @@ import mjrl.atomic
 import mjrl.tasks.pendulum
 from mjrl import checkpoint, cli, registry
 from mjrl.config import TrainConfig, load_toml
-from mjrl.errors import RunDirError, TrainingError
+from mjrl.errors import PluginError, RunDirError, TrainingError
 from mjrl.learner import build, load_learner
 from mjrl.rundir import LOCK, RunLock
 from mjrl.tasks.pendulum import PendulumSwingup
@@ -430,3 +430,41 @@ def test_a_non_finite_learner_is_never_checkpointed(tmp_path):
         f"checkpointing it: the last good checkpoint is {tmp_path / 'run' / 'checkpoint.pt'} "
         "(iteration 1)")
     assert checkpoint_iteration(tmp_path / "run") == 1
+
+
+# --- 5. a plugin failing during training --------------------------------------------------
+
+@pytest.mark.parametrize("fault,message", [
+    ("observe", "task 'test-faulty-pendulum': observe() raised RuntimeError: sensor lost "
+                "(at control step 50)"),
+    ("initial_state", "task 'test-faulty-pendulum': initial_state() returned qpos of shape "
+                      "(2, 1), expected (1, 1)"),
+    ("terminal", "task 'test-faulty-pendulum': terminal() returned shape (2,), expected (4,) "
+                 "or None (at control step 0)"),
+    ("applied_control", "task 'test-faulty-pendulum': applied_control() returned shape "
+                        "(2, 1), expected (4, 1)"),
+    ("cost", "task 'test-faulty-pendulum': cost() returned values beyond float32's range "
+             "(1e+300 at control step 0)"),
+])
+def test_a_plugin_failing_mid_run_is_its_fault_and_the_checkpoint_stays(
+        mjrl_main, tmp_path, monkeypatch, fault, message):
+    args = ["--horizon", 60, "--batch-episodes", 4, "--threads", 1, "--eval-episodes", 1,
+            "--record-episodes", 0, "--no-progress"]
+    assert mjrl_main("train", FaultyPendulum.name, "--out", "run", "--iterations", 2,
+                     "--checkpoint-every", 1, *args)[0] == 0
+    before = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+    monkeypatch.setattr(FaultyPendulum, "fault", fault)
+    line = one_line_error(mjrl_main("train", "--resume", "run", "--iterations", 4,
+                                    "--no-progress"))
+    assert line == f"mjrl: error: {message}"
+    assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == before
+    monkeypatch.setattr(FaultyPendulum, "fault", None)
+    assert mjrl_main("train", "--resume", "run", "--iterations", 4, "--no-progress")[0] == 0
+
+
+def test_a_plugin_failing_mid_run_in_lanes_is_its_fault(tmp_path, monkeypatch):
+    monkeypatch.setattr(FaultyPendulum, "fault", "observe")
+    with pytest.raises(PluginError, match=r"observe\(\) raised RuntimeError: sensor lost "
+                                          r"\(at control step 50\)"):
+        train(tiny(task=FaultyPendulum.name, horizon=60, batch_episodes=64, threads=2),
+              tmp_path / "run", progress=False)

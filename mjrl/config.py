@@ -320,6 +320,13 @@ def read_toml(path: str | Path | Traversable) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     if isinstance(data.get("train"), dict):
+        outside = [k for k in data if k != "train"]
+        if outside:
+            key = outside[0]
+            what = f"table [{key}]" if isinstance(data[key], dict) else f"key {key!r}"
+            raise ConfigError(
+                f"config file {path}: {what} is outside the [train] table, where every "
+                "option goes; move it under [train] (or remove it)")
         data = data["train"]
     return data
 

@@ -23,13 +23,14 @@ import shlex
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import fields
 from datetime import datetime
 from pathlib import Path
 
 import mujoco
 
 from mjrl import atomic, checkpoint
-from mjrl.config import TrainConfig, to_toml
+from mjrl.config import TrainConfig, is_run_config, read_toml, to_toml
 from mjrl.errors import RunDirError
 
 try:
@@ -273,3 +274,12 @@ def write_config(run_dir: Path, config: TrainConfig) -> None:
     path = Path(run_dir) / "config.toml"
     with writing(path):
         atomic.write_text(path, to_toml(config))
+
+
+def read_run_config(path: Path) -> TrainConfig:
+    """The `TrainConfig` a run's ``config.toml`` holds (`write_config` wrote it: an option
+    it leaves out is unset). Raises `ConfigError` if it is unreadable or invalid."""
+    data = read_toml(path)
+    if is_run_config(path):
+        data = {**{f.name: None for f in fields(TrainConfig) if f.default is None}, **data}
+    return TrainConfig().with_overrides(data, origin=str(path)).validate()

@@ -36,7 +36,7 @@ import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import torch
@@ -60,6 +60,7 @@ from mjrl.rundir import (
     default_run_dir,
     mujoco_log,
     prepare_run_dir,
+    read_run_config,
     write_config,
     writing,
 )
@@ -376,7 +377,8 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
     """Continue the run in ``run_dir`` from its checkpoint, with its saved config.
 
     ``overrides`` may change the options in `RESUMABLE` (e.g. raise
-    ``iterations``); anything else would change the run, so it is refused.
+    ``iterations``); anything else would change the run, so it is refused, as
+    is a checkpoint whose config differs from the run's ``config.toml``.
     ``metrics.jsonl`` is cut back to the checkpoint's iteration first. The run
     directory is locked before anything is read (`mjrl.rundir.RunLock`).
     """
@@ -398,6 +400,7 @@ def _resume(run_dir: Path, path: Path, overrides: dict, progress: bool,
             callbacks: Sequence[Callback]) -> TrainResult:
     payload = checkpoint.load(path)
     saved = config_of(payload, origin=str(path))
+    _check_run_config(run_dir, saved, payload)
     cfg = saved.with_overrides(overrides, origin="resume")
     changed = [k for k in overrides if k not in RESUMABLE
                and getattr(cfg, k) != getattr(saved, k)]
@@ -429,6 +432,36 @@ def _resume(run_dir: Path, path: Path, overrides: dict, progress: bool,
     callbacks = [*callbacks, RecorderCallback(run_dir, learner, history)]
     return Trainer(learner, run_dir, progress=progress, callbacks=callbacks, history=history,
                    counters=counters).run()
+
+
+def _check_run_config(run_dir: Path, saved: TrainConfig, payload: dict) -> None:
+    """Refuse a checkpoint that is not the run's: its task, or an option that a
+    resume may not change, differs from the run's ``config.toml`` (a checkpoint
+    copied from another run, or a config.toml edited by hand)."""
+    where = run_dir / checkpoint.NAME
+    task = payload.get("task")
+    if task is not None and task != saved.task:
+        raise CheckpointError(
+            f"{where} holds a policy of task {task!r} but a config of task {saved.task!r}; it "
+            "is damaged or pieced together: resume from an intact copy, or start a new run")
+    path = run_dir / "config.toml"
+    if not path.exists():
+        return  # nothing to compare; the resume writes it
+    fix = (f"a resume continues the checkpoint's run: restore config.toml (or delete it to "
+           f"take the checkpoint's config), or start a new run with --config {path}")
+    try:
+        on_disk = read_run_config(path)
+    except ConfigError as exc:
+        raise ConfigError(f"cannot resume {run_dir}: {exc}; {fix}") from None
+    differ = [f.name for f in fields(TrainConfig) if f.name not in RESUMABLE
+              and getattr(on_disk, f.name) != getattr(saved, f.name)]
+    if differ:
+        shown = "; ".join(f"{k} = {getattr(on_disk, k)!r} in config.toml, "
+                          f"{getattr(saved, k)!r} in {checkpoint.NAME}" for k in differ[:3])
+        more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+        raise ConfigError(
+            f"{path} does not match {where} ({shown}{more}): config.toml was edited, or the "
+            f"checkpoint comes from another run; {fix}")
 
 
 def _warn_missing_metrics(log: MetricsLog, history: list[dict], expected: int,

@@ -25,7 +25,7 @@ import mjrl.atomic
 import mjrl.tasks.pendulum
 from mjrl import checkpoint, cli, registry
 from mjrl.config import TrainConfig, load_toml
-from mjrl.errors import PluginError, RunDirError, TrainingError
+from mjrl.errors import ConfigError, PluginError, RunDirError, TrainingError
 from mjrl.learner import build, load_learner
 from mjrl.rundir import LOCK, RunLock
 from mjrl.tasks.pendulum import PendulumSwingup
@@ -468,3 +468,50 @@ def test_a_plugin_failing_mid_run_in_lanes_is_its_fault(tmp_path, monkeypatch):
                                           r"\(at control step 50\)"):
         train(tiny(task=FaultyPendulum.name, horizon=60, batch_episodes=64, threads=2),
               tmp_path / "run", progress=False)
+
+
+# --- 6. a foreign checkpoint, an edited config.toml -----------------------------------------
+
+def test_resume_refuses_a_checkpoint_that_is_not_the_runs(mjrl_main, tmp_path):
+    assert mjrl_main("train", "pendulum-swingup", "--out", "a", "--iterations", 2, *TINY)[0] == 0
+    assert mjrl_main("train", "cartpole-swingup", "--out", "b", "--iterations", 2, *TINY)[0] == 0
+    metrics = (tmp_path / "a" / "metrics.jsonl").read_text()
+    shutil.copy(tmp_path / "b" / "checkpoint.pt", tmp_path / "a" / "checkpoint.pt")
+    one_line_error(mjrl_main("train", "--resume", "a", "--iterations", 3),
+                   "a/config.toml does not match a/checkpoint.pt (task = 'pendulum-swingup' "
+                   "in config.toml, 'cartpole-swingup' in checkpoint.pt",
+                   "config.toml was edited, or the checkpoint comes from another run",
+                   "restore config.toml (or delete it to take the checkpoint's config)",
+                   "--config a/config.toml")
+    assert (tmp_path / "a" / "metrics.jsonl").read_text() == metrics  # nothing mixed in
+    # an edited config.toml (another lr) is refused, not overwritten
+    config = (tmp_path / "b" / "config.toml").read_text()
+    edited = config.replace("\nlr = 0.003\n", "\nlr = 0.05\n")
+    assert edited != config
+    (tmp_path / "b" / "config.toml").write_text(edited)
+    one_line_error(mjrl_main("train", "--resume", "b", "--iterations", 3),
+                   "lr = 0.05 in config.toml, 0.003 in checkpoint.pt")
+    assert (tmp_path / "b" / "config.toml").read_text() == edited
+    (tmp_path / "b" / "config.toml").unlink()  # the way out the message names
+    assert mjrl_main("train", "--resume", "b", "--iterations", 3, "--no-progress")[0] == 0
+    assert "lr = 0.003" in (tmp_path / "b" / "config.toml").read_text()
+
+
+# --- 7. config files ------------------------------------------------------------------
+
+def test_keys_outside_the_train_table_are_refused(mjrl_main, tmp_path):
+    (tmp_path / "c.toml").write_text("lr = 0.05\n[train]\niterations = 2\n")
+    one_line_error(mjrl_main("train", "--config", "c.toml"),
+                   "config file c.toml: key 'lr' is outside the [train] table, where every "
+                   "option goes; move it under [train] (or remove it)")
+    (tmp_path / "t.toml").write_text("[train]\niterations = 2\n[policy]\nhidden = [8]\n")
+    one_line_error(mjrl_main("train", "--config", "t.toml"), "table [policy] is outside")
+    (tmp_path / "flat.toml").write_text("iterations = 2\nlr = 0.05\n")  # flat files still work
+    assert load_toml(tmp_path / "flat.toml").lr == 0.05
+    with pytest.raises(ConfigError, match="unknown config key 'other'"):
+        load_toml(_write(tmp_path / "o.toml", "iterations = 2\n[other]\nx = 1\n"))
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -1,11 +1,16 @@
 """mjrl: policy gradients (REINFORCE with a baseline) on MuJoCo tasks."""
 
-from mjrl.config import TrainConfig, load_toml
-from mjrl.errors import MjrlError
-from mjrl.registry import make, names, register
-from mjrl.task import State, Task
-from mjrl.task_options import TaskOptions, with_options
-from mjrl.train import TrainResult, train
+from mjrl.errors import MjrlError, interrupted_while_importing
+
+try:  # torch, MuJoCo and the rest take a moment; Ctrl-C meanwhile ends the mjrl command
+    from mjrl.config import TrainConfig, load_toml
+    from mjrl.registry import make, names, register
+    from mjrl.task import State, Task
+    from mjrl.task_options import TaskOptions, with_options
+    from mjrl.train import TrainResult, train
+except KeyboardInterrupt:
+    interrupted_while_importing()
+    raise
 
 __all__ = [
     "MjrlError", "State", "Task", "TrainConfig", "TrainResult", "load_toml", "make",

@@ -13,6 +13,7 @@ is refused with a message rather than misread.
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 
 import torch
@@ -54,7 +55,12 @@ def load(path: str | Path) -> dict:
             "run directory that holds checkpoint.pt"
         )
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # torch warns before reading a plain pickle (not its zip format) of another
+            # protocol; such a file is refused below with its own message either way
+            warnings.filterwarnings("ignore", message="Detected pickle protocol",
+                                    category=UserWarning)
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise CheckpointError(
             f"checkpoint {path} is unreadable ({type(exc).__name__}); it may be truncated "

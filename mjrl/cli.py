@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import sys
+import warnings
 from dataclasses import fields
 from pathlib import Path
 
@@ -21,7 +22,13 @@ from mjrl.config import (
     npg_ignores_lr,
     read_toml,
 )
-from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted, user_error_exit
+from mjrl.errors import (
+    ConfigError,
+    MjrlError,
+    RecordingError,
+    TrainingInterrupted,
+    user_error_exit,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -243,6 +250,7 @@ def cmd_eval(args) -> int:
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    _check_seed(args.seed)
     learner = load_learner(args.run)
     log = path_of(args.run).parent / MUJOCO_LOG  # beside the run's training log
     with mujoco_log(log):
@@ -273,6 +281,9 @@ def cmd_record(args) -> int:
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    _check_seed(args.seed)
+    if args.out:
+        _check_out(Path(args.out))
     source = Path(args.source)
     metrics = []
     if source.exists():
@@ -284,16 +295,61 @@ def cmd_record(args) -> int:
         registry.make(args.source)  # an unknown name: the registry's message lists the tasks
         learner = build(TrainConfig(task=args.source))
     out = Path(args.out or f"{learner.task.name}-iter{learner.iteration}.rrd")
+    if not args.out:
+        _check_out(out)
     recording = Recording(out, learner.task)
     traj = evaluate(learner, args.episodes, seed=args.seed)
     recording.add_trajectories(traj, learner.iteration)
     recording.metrics = [m for m in metrics if m.get("iteration", 0) <= learner.iteration]
-    recording.write()
+    try:
+        recording.write()
+    except OSError as exc:
+        raise RecordingError(f"could not write {out}: {exc.strerror or exc}; free disk space "
+                             "or choose another --out") from None
     cost = traj.episode_cost
     print(f"recorded {args.episodes} episodes of {learner.task.name} (iteration "
           f"{learner.iteration}, episode cost {float(cost.mean()):.3f} +- "
           f"{float(cost.std(unbiased=False)):.3f}) into {out} ({out.stat().st_size:,} bytes)")
     return 0
+
+
+PATH_ARGUMENTS = {"config": "--config", "out": "--out", "resume": "--resume",
+                  "task_file": "--task-file", "run": "RUN", "source": "RUN_OR_TASK",
+                  "file": "FILE", "screenshot": "--screenshot"}
+
+
+def _check_paths(args) -> None:
+    """A file name with a NUL character cannot name any file (the OS refuses it)."""
+    for attr, name in PATH_ARGUMENTS.items():
+        value = getattr(args, attr, None)
+        if isinstance(value, str) and "\x00" in value:
+            raise ConfigError(f"{name} {value!r} is not a file name: it contains a NUL "
+                              "character")
+
+
+def _check_seed(seed: int) -> None:
+    if not 0 <= seed < 2**64:
+        raise ConfigError(f"--seed {seed} is invalid: it must be an integer in [0, 2**64)")
+
+
+def _check_out(out: Path) -> None:
+    """``--out`` names a file that can be written: not a directory, its directory
+    existing (or made now) and writable. Checked before any episode is run."""
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a directory; give a file name, like "
+                          f"{out / 'episodes.rrd'}")
+    blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise ConfigError(f"--out {out} cannot be written ({blocking} is a file, not a "
+                          "directory); choose another --out")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = out.with_name(f".{out.name}.write-test")
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {out} cannot be written ({exc.strerror or exc}); choose "
+                          "another --out") from None
 
 
 def cmd_replay(args) -> int:
@@ -360,14 +416,23 @@ def cmd_bench(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # A layer with zero inputs (a task that observes nothing) has no weights to draw:
+    # torch says so each time one is built, which tells the user nothing.
+    warnings.filterwarnings("ignore", message="Initializing zero-element tensors is a no-op",
+                            category=UserWarning)
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"train": cmd_train, "eval": cmd_eval, "record": cmd_record,
                 "replay": cmd_replay, "tasks": cmd_tasks, "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
+
+    def command(_):
+        _check_paths(args)
+        return commands[args.command](args)
+
     try:  # a MjrlError (or a benchmark's SystemExit message) is one line, status 2
-        return user_error_exit("mjrl", lambda _: commands[args.command](args))
+        return user_error_exit("mjrl", command)
     except TrainingInterrupted as exc:
         print(f"mjrl: {exc.message}", file=sys.stderr)
         return exc.exit_code

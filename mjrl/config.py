@@ -217,6 +217,8 @@ class TrainConfig:
         need(self.seed >= 0, "seed", "it must be 0 or more")
         need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
              "give a task name as `mjrl tasks` lists it")
+        need("\x00" not in self.task_file, "task_file",
+             "a file name cannot contain a NUL character")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:

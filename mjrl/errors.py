@@ -66,6 +66,18 @@ def user_error_exit(prog: str, main, argv=None) -> int:
     return 2
 
 
+def interrupted_while_importing() -> None:
+    """In the ``mjrl`` command, a Ctrl-C while its modules are still importing ends it
+    with one line and status 130 (a traceback through torch's imports says nothing);
+    anywhere else (``import mjrl`` in a program) this returns and the caller re-raises."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    command = (argv0.replace("\\", "/").rsplit("/", 1)[-1] in ("mjrl", "mjrl.exe")
+               or list(getattr(sys, "orig_argv", [])[1:3]) == ["-m", "mjrl.cli"])
+    if command:
+        print("mjrl: interrupted", file=sys.stderr)
+        raise SystemExit(130)
+
+
 class TrainingInterrupted(KeyboardInterrupt):
     """A signal stopped a training run.
 

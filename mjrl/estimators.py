@@ -164,6 +164,8 @@ def explained_variance(prediction: torch.Tensor, target: torch.Tensor,
     """1 - Var[target - prediction] / Var[target] over the unmasked steps."""
     m = mask.bool()
     t, p = target[m], prediction[m]
+    if t.numel() < 2:  # no variance to explain (and torch warns about the degrees of freedom)
+        return float("nan")
     var = t.var()
     return float("nan") if var <= 0 else float(1.0 - (t - p).var() / var)
 

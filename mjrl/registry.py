@@ -126,7 +126,7 @@ def _discover() -> None:
         try:
             obj = ep.load()
             classes = [obj] if isinstance(obj, type) else list(obj())
-        except Exception as exc:  # a broken plugin must not break the others
+        except (Exception, SystemExit) as exc:  # a broken plugin must not break the others
             _broken[ep.name] = f"{source} failed to load: {_one_line(exc)}"
             continue
         for cls in classes:
@@ -159,6 +159,9 @@ def load_task_file(path: str | Path) -> list[str]:
     defines no task, or reuses a name already taken.
     """
     _discover()
+    if "\x00" in str(path):
+        raise PluginError(f"task file {str(path)!r} is not a file name: it contains a NUL "
+                          "character")
     path = Path(path).expanduser().resolve()
     if path in _files:
         return list(_files[path])
@@ -174,7 +177,7 @@ def load_task_file(path: str | Path) -> list[str]:
     sys.modules[module_name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # sys.exit() in the file is its failure too
         sys.modules.pop(module_name, None)
         raise PluginError(f"task file {path} failed to import: {_one_line(exc)}") from None
     classes = [obj for _, obj in inspect.getmembers(module, inspect.isclass)

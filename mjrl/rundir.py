@@ -188,7 +188,8 @@ def mujoco_log(path: Path | None) -> Iterator[None]:
     """Send MuJoCo's own log (e.g. its "Nan, Inf or huge value in QACC" warning when
     an episode diverges, which mjrl flags and counts itself) to ``path`` in the run
     directory while training or evaluating, instead of MUJOCO_LOG.TXT in the working
-    directory; ``None`` turns it off, to the console too. The previous log settings
+    directory, and not to the console (mjrl counts and reports the divergences itself);
+    ``None`` turns it off. The previous log settings
     come back afterwards. MuJoCo < 4 has no such setting and keeps its own file."""
     log_config = getattr(mujoco, "MjLogConfig", None)
     if log_config is None:
@@ -198,8 +199,9 @@ def mujoco_log(path: Path | None) -> Iterator[None]:
     current = log_config.get()
     if path is None:
         current.logto_console = current.logto_file = False
-    else:
+    else:  # the file only: a warning per diverged episode would bury mjrl's own lines
         current.logfile = str(path)
+        current.logto_console = False
     current.set()
     try:
         yield

@@ -163,6 +163,7 @@ class Trainer:
         # The iteration the checkpoint on disk holds; None until one is written.
         self.checkpoint_iteration: int | None = learner.iteration if counters else None
         self.stop_signal: int | None = None
+        self.finishing = False  # the iterations are done and checkpointed
         self._t_start = time.perf_counter()
 
     # The signal handler: the first signal asks the loop to stop after the
@@ -171,8 +172,14 @@ class Trainer:
         if self.stop_signal is None:
             self.stop_signal = signum
             name = signal.Signals(signum).name
-            sys.stderr.write(f"\nmjrl: {name} received: finishing the current iteration, then "
-                             "writing a checkpoint (send it again to stop at once)\n")
+            if self.finishing:
+                sys.stderr.write(f"\nmjrl: {name} received: checkpoint {self.checkpoint_path} "
+                                 f"is written (iteration {self.checkpoint_iteration}); "
+                                 "finishing the final evaluation and recording (send it "
+                                 "again to stop at once)\n")
+            else:
+                sys.stderr.write(f"\nmjrl: {name} received: finishing the current iteration, "
+                                 "then writing a checkpoint (send it again to stop at once)\n")
             sys.stderr.flush()
             return
         raise TrainingInterrupted(signum, self.run_dir, self.checkpoint_iteration,
@@ -216,6 +223,7 @@ class Trainer:
                 if self.stop_signal is not None:
                     reason = "interrupted"
                     raise TrainingInterrupted(self.stop_signal, self.run_dir, learner.iteration)
+                self.finishing = True
                 bar.close()
                 sampler.close()
                 result = self._finish(threads)
@@ -230,6 +238,8 @@ class Trainer:
                 sampler.close()
                 self.log.close()
                 self._exit_callbacks(reason, pending)
+        if self.stop_signal is not None:  # a signal during the final evaluation or recording
+            raise TrainingInterrupted(self.stop_signal, self.run_dir, learner.iteration)
         return result
 
     def _exit_callbacks(self, reason: str, pending: BaseException | None) -> None:

@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -515,3 +516,125 @@ def test_keys_outside_the_train_table_are_refused(mjrl_main, tmp_path):
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+# --- 8. eval and record arguments ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("trained") / "run"
+    train(tiny(), run, progress=False)
+    return run
+
+
+def test_eval_and_record_check_seed_and_out(mjrl_main, tmp_path, trained_run, monkeypatch):
+    for command in (("eval", trained_run), ("record", trained_run)):
+        one_line_error(mjrl_main(*command, "--seed", -1),
+                       "--seed -1 is invalid: it must be an integer in [0, 2**64)")
+        one_line_error(mjrl_main(*command, "--seed", 2**64), "--seed 18446744073709551616")
+    (tmp_path / "adir").mkdir()
+    one_line_error(mjrl_main("record", trained_run, "--out", "adir"),
+                   "--out adir is a directory; give a file name, like adir/episodes.rrd")
+    (tmp_path / "a-file").write_text("")
+    one_line_error(mjrl_main("record", trained_run, "--out", "a-file/x.rrd"),
+                   "--out a-file/x.rrd cannot be written (a-file is a file, not a directory); "
+                   "choose another --out")
+    assert mjrl_main("record", trained_run, "--out", "new/dir/x.rrd")[0] == 0  # made for it
+    assert readback.verify(tmp_path / "new" / "dir" / "x.rrd").returncode == 0
+
+
+def test_record_into_a_read_only_directory(mjrl_main, tmp_path, trained_run):
+    with tmpfs(tmp_path / "ro", "64k", "ro"):
+        one_line_error(mjrl_main("record", trained_run, "--out", "ro/x.rrd"),
+                       "--out ro/x.rrd cannot be written (Read-only file system); choose "
+                       "another --out")
+
+
+def test_record_on_a_full_disk_is_one_line(mjrl_main, tmp_path, trained_run, monkeypatch):
+    monkeypatch.setattr(mjrl.atomic, "open", FullDiskFor("x.rrd"), raising=False)
+    one_line_error(mjrl_main("record", trained_run, "--out", "x.rrd"),
+                   "could not write x.rrd: No space left on device; free disk space or choose "
+                   "another --out")
+    assert not list(tmp_path.glob(".x.rrd.*"))
+
+
+# --- 9. the small things ------------------------------------------------------------------
+
+def test_killed_recorders_leftovers_are_removed(tmp_path):
+    run = tmp_path / "run"
+    train(tiny(record_episodes=1), run, progress=False)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    leftover = run / f".episodes.rrd.{dead.pid}.0.tmp"  # what SIGKILL mid-write leaves
+    leftover.write_bytes(b"half a recording")
+    resume(run, {"iterations": 3}, progress=False)  # the next write removes it
+    assert not leftover.exists()
+    leftover.write_bytes(b"half a recording")
+    train(tiny(), run, overwrite=True, progress=False)  # and so does --overwrite
+    assert not leftover.exists()
+
+
+def test_sigint_during_the_final_recording_exits_130(tmp_path):
+    run = tmp_path / "run"
+    proc = mjrl_process(tmp_path, "train", "pendulum-swingup", "--out", "run", "--iterations", 2,
+                        "--batch-episodes", 2, "--horizon", 20, "--threads", 1,
+                        "--checkpoint-every", 1000, "--eval-episodes", 200,
+                        "--record-episodes", 60, "--no-progress")
+    # the only checkpoint is the final one: once it exists, the run is finishing
+    wait_until(lambda: checkpoint_iteration(run) == 2, proc, what="the final checkpoint")
+    proc.send_signal(signal.SIGINT)
+    code = proc.wait(300)
+    err = proc.stderr_path.read_text()
+    assert code == 130, err
+    assert ("mjrl: interrupted by SIGINT: checkpoint run/checkpoint.pt written at iteration 2. "
+            "Continue with: mjrl train --resume run") in err
+    assert "Traceback" not in err
+    assert checkpoint_iteration(run) == 2
+
+
+def test_sigint_while_importing_is_one_line(tmp_path):
+    """Ctrl-C while torch is still importing (made certain by an import hook that sends
+    the signal when torch is first asked for)."""
+    program = (
+        "import os, runpy, signal, sys\n"
+        "sys.argv = ['mjrl', 'tasks']\n"
+        "class Interrupt:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'torch':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+        "runpy.run_module('mjrl.cli', run_name='__main__')\n")
+    proc = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == "mjrl: interrupted\n"
+
+
+def test_a_plain_pickle_is_refused_without_a_torch_warning(mjrl_main, tmp_path):
+    import pickle
+
+    (tmp_path / "plain.pt").write_bytes(pickle.dumps({"weights": [1.0, 2.0]}, protocol=4))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        one_line_error(mjrl_main("eval", "plain.pt"), "plain.pt is unreadable")
+    assert not caught, [str(w.message) for w in caught]
+
+
+def test_edge_configs_print_no_torch_warning(mjrl_main):
+    """The smallest valid values (one step, one episode, no hidden layer) used to make
+    torch warn about the variance of a single value."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, lines, _ = mjrl_main("train", "pendulum-swingup", "--out", "edge",
+                                   "--iterations", 1, "--batch-episodes", 1, "--horizon", 1,
+                                   "--hidden", "", "--baseline-hidden", "",
+                                   "--baseline-epochs", 0, "--discount", 0, "--eval-episodes",
+                                   1, "--record-episodes", 0, "--threads", 1, "--no-progress")
+    assert code == 0, lines
+    assert not caught, [str(w.message) for w in caught]
+
+
+def test_a_task_file_that_exits_is_a_plugin_error(mjrl_main, tmp_path):
+    (tmp_path / "quits.py").write_text("import sys\nsys.exit(3)\n")
+    one_line_error(mjrl_main("train", "--task-file", "quits.py", *TINY),
+                   f"task file {tmp_path / 'quits.py'} failed to import: SystemExit: 3")

@@ -8,6 +8,8 @@ modest so the file runs in seconds.
 """
 
 import dataclasses
+import json
+import math
 import tempfile
 import tomllib
 from pathlib import Path
@@ -124,6 +126,160 @@ def test_command_lines_work_or_fail_cleanly(argv):
         config_from_args(args)
     except MjrlError as exc:  # ConfigError, or PluginError for a --task-file that is not
         assert str(exc)       # one; the CLI prints either as one line, exit 2
+
+
+# --- the mjrl command, end to end ---------------------------------------------------------
+#
+# Random config files and flag values given to the real command (in-process): each
+# either trains (a budget appended last keeps the run to one iteration of one short
+# episode) and exits 0, or exits 2 with one line; never a traceback or a warning.
+
+BUDGET = ["--iterations", "1", "--batch-episodes", "1", "--horizon", "2", "--eval-episodes",
+          "1", "--record-episodes", "0", "--threads", "1", "--update-threads", "1",
+          "--backend", "local", "--address", "", "--baseline-epochs", "1", "--npg-cg-iters", "2",
+          "--max-env-steps", "0", "--no-progress", "--overwrite"]
+END_TO_END = settings(max_examples=40, deadline=None,
+                      suppress_health_check=[HealthCheck.too_slow])
+
+
+def run_command(argv: list[str]) -> tuple[int, list[str]]:
+    """``mjrl ARGV`` in-process: its status and stderr lines; fails on any escaping
+    exception (a traceback) and on any warning reaching the user."""
+    import contextlib
+    import io
+    import warnings
+
+    from mjrl import cli
+
+    err = io.StringIO()
+    (_TMP / "cwd").mkdir(exist_ok=True)
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stderr(err), \
+            contextlib.redirect_stdout(io.StringIO()), contextlib.chdir(_TMP / "cwd"):
+        warnings.simplefilter("always")
+        try:
+            code = cli.main(argv)
+        except SystemExit as exc:  # argparse's own errors
+            code = exc.code
+    assert not caught, [f"{w.category.__name__}: {w.message}" for w in caught]
+    return code, [line for line in err.getvalue().splitlines() if line.strip()]
+
+
+def assert_clean(code: int, lines: list[str]) -> None:
+    assert code in (0, 2), (code, lines)
+    assert not any("Traceback" in line for line in lines), lines
+    if code == 2:  # one error line, after mjrl's own notes (a skipped update) if any
+        assert lines and lines[-1].startswith("mjrl: error: "), lines
+        assert all(line.startswith(("mjrl: iteration ", "mjrl: warning: "))
+                   for line in lines[:-1]), lines
+
+
+def toml_value(value) -> str:
+    if value is None:
+        return '"task"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return repr(value) if not isinstance(value, float) or math.isfinite(value) else "nan"
+
+
+def _lines(fs) -> st.SearchStrategy:
+    return st.tuples(*[_plausible(f).map(lambda v, f=f: f"{f.name} = {toml_value(v)}")
+                       for f in fs]).map(list)
+
+
+# Documents of distinct keys (a repeated key is invalid TOML, covered above) with
+# values of each key's own type, in range and just out of it.
+plausible_lines = st.lists(st.sampled_from([f for f in dataclasses.fields(TrainConfig)
+                                            if f.name != "task_file"]),
+                           unique_by=lambda f: f.name, max_size=5).flatmap(_lines)
+
+
+@END_TO_END
+@given(plausible_lines, st.lists(toml_line, max_size=1), st.booleans())
+def test_config_files_given_to_the_command_train_or_fail_in_one_line(lines, junk, table):
+    path = _TMP / "given.toml"
+    text = ("[train]\n" if table else "") + "\n".join(lines + junk)
+    path.write_bytes(text.encode("utf-8", "surrogatepass"))
+    assert_clean(*run_command(["train", "--config", str(path), "--out", str(_TMP / "run"),
+                               *BUDGET]))
+
+
+FLAG_VALUES = st.one_of(st.sampled_from(TOML_VALUES), st.integers(-5, 300).map(str),
+                        st.floats(-3, 3).map(lambda x: f"{x:.3g}"), st.text(max_size=6),
+                        st.sampled_from(["pendulum-swingup", "point-mass-reach", "gru", "npg",
+                                         "sgd", "linear", "open-loop", "time-varying", "relu",
+                                         "cost-to-go", "total", "time-mean", "none", "cosine",
+                                         "1e308", "1e-300", "64,64", "", "task"]))
+TASK_OPTIONS = st.one_of(st.builds("{}={}".format, st.sampled_from(
+    ["obs", "obs_noise", "actuator_failure", "process_noise", "randomize.mass",
+     "randomize.length", "bogus"]), FLAG_VALUES), st.text(max_size=8))
+SET_BY_BUDGET = ("iterations", "batch_episodes", "horizon", "eval_episodes", "record_episodes",
+                 "threads", "update_threads", "backend", "address", "workers",
+                 "baseline_epochs", "npg_cg_iters", "max_env_steps", "task_options")
+
+
+def flag_text(value) -> str:
+    if value is None:
+        return "task"
+    if isinstance(value, list):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def _flag(f: dataclasses.Field):
+    name = "--" + f.name.replace("_", "-")
+    if isinstance(getattr(TrainConfig(), f.name), bool):  # --flag / --no-flag
+        return st.sampled_from([(name, None), ("--no-" + name[2:], None)])
+    own = _plausible(f).map(flag_text)
+    return st.tuples(st.just(name), st.one_of(own, own, FLAG_VALUES))
+
+
+flag = st.one_of(
+    st.sampled_from([f for f in dataclasses.fields(TrainConfig)
+                     if f.name not in SET_BY_BUDGET]).flatmap(_flag),
+    st.tuples(st.just("--task-option"), TASK_OPTIONS))
+
+
+file_flag = st.tuples(st.sampled_from(["--out", "--config", "--task-file"]),
+                     st.one_of(st.text(max_size=8), st.sampled_from(["", ".", "/", "run/x"])))
+
+
+@END_TO_END
+@given(st.lists(flag, max_size=4), st.lists(file_flag, max_size=1))
+def test_flag_values_given_to_the_command_train_or_fail_in_one_line(flags, files):
+    argv = ["train", "pendulum-swingup"]
+    for name, value in flags:
+        argv += [name] if value is None else [f"{name}={value}"]
+    argv += ["--out", str(_TMP / "run"), *BUDGET]
+    assert_clean(*run_command(argv + [f"{name}={value}" for name, value in files]))
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    from mjrl.train import train
+
+    run = _TMP / "small-run"
+    train(TrainConfig(task="pendulum-swingup", iterations=1, batch_episodes=1, horizon=5,
+                      threads=1, eval_episodes=1, record_episodes=0), run, overwrite=True,
+          progress=False)
+    return run
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.sampled_from(["eval", "record"]), st.one_of(st.integers(-2**65, 2**65),
+                                                       st.integers(-3, 3)),
+       st.integers(-1, 3), st.one_of(st.none(), st.text(max_size=12),
+                                     st.sampled_from(["", ".", "sub/x.rrd", "/", "a\x00b"])))
+def test_eval_and_record_arguments_work_or_fail_in_one_line(small_run, command, seed,
+                                                            episodes, out):
+    argv = [command, str(small_run), f"--seed={seed}", f"--episodes={episodes}"]
+    if command == "record" and out is not None:
+        argv.append(f"--out={out}")
+    assert_clean(*run_command(argv))
 
 
 # --- task definitions -------------------------------------------------------------------

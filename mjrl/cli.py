@@ -1,4 +1,4 @@
-"""The ``mjrl`` command: train, eval, record, replay, tasks, bench.
+"""The ``mjrl`` command: train, eval, record, export, plot, replay, tasks, bench.
 
 User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 """
@@ -24,6 +24,7 @@ from mjrl.config import (
 )
 from mjrl.errors import (
     ConfigError,
+    ExportError,
     MjrlError,
     RecordingError,
     TrainingInterrupted,
@@ -117,6 +118,35 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output .rrd (default: <task>-iter<iteration>.rrd)")
     r.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
+    x = sub.add_parser("export", help="write a trained policy as an ONNX or TorchScript file",
+                       description="Write a trained run's deterministic policy as a file that "
+                       "maps raw observations (float64) to the mean action (float32), the "
+                       "observation normalizer included; a time-varying policy also takes the "
+                       "step, a recurrent one its memory (in and out). The file is checked "
+                       "against the policy over an episode. ONNX needs the export extra: "
+                       "pip install 'mjrl[export]'.")
+    x.add_argument("run", help="run directory (or checkpoint.pt)")
+    x.add_argument("--format", dest="fmt", choices=("onnx", "torchscript"), default="onnx",
+                   help="file format (default: onnx)")
+    x.add_argument("--out", help="output file (default: RUN/policy.onnx or "
+                   "RUN/policy.torchscript.pt)")
+
+    pl = sub.add_parser("plot", help="draw the learning curves of runs in one figure",
+                        description="Draw the learning curves of several runs in one PNG: "
+                        "from each run's metrics.jsonl, the mean over the iteration's "
+                        "sampled episodes (training batch, stochastic policy) of the "
+                        "benchmark score (mirrors) or the episode cost, against env steps. "
+                        "Runs whose configs differ only in the seed (or in how they ran: "
+                        "threads, recording, iterations) are one group, drawn as each seed, "
+                        "the median and the interquartile band. Needs matplotlib.")
+    pl.add_argument("runs", nargs="+", metavar="RUN",
+                    help="run directories, or folders of run directories")
+    pl.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
+    pl.add_argument("--metric", choices=("auto", "score", "cost"), default="auto",
+                    help="score (mirrors), cost, or auto: the score when every run has "
+                    "one (default: auto)")
+    pl.add_argument("--title", help="figure title (default: the tasks)")
+
     p_replay = sub.add_parser("replay", help="open a .rrd recording, or render it headless",
                               description="Open a recording in the rerun viewer (needs a "
                               "display), or with --screenshot render one frame headless "
@@ -163,8 +193,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         overrides["task"] = args.task_name
     if getattr(args, "task_option", None):
         overrides["task_options"] = args.task_option
-    task = str(overrides.get("task") or data.get("task") or TrainConfig().task)
-    cfg = for_task(task)
+    task_file = overrides.get("task_file") or data.get("task_file") or ""
+    task = overrides.get("task") or data.get("task")
+    if task_file and not task:  # the file's only task, whose tuned defaults apply
+        task = overrides["task"] = _only_task(task_file)
+    task = str(task or TrainConfig().task)
+    cfg = for_task(task, **({"task_file": task_file} if task_file else {}))
     if args.config:
         cfg = cfg.with_overrides(data, origin=str(args.config))
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="command line"),
@@ -176,8 +210,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                           "--optimizer adam to use --lr")
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
-        if args.task_file and not args.task_name and args.task is None and not args.config:
-            cfg = cfg.with_overrides({"task": _only_task(cfg.task_file)})
     return cfg.validate()
 
 
@@ -352,6 +384,37 @@ def _check_out(out: Path) -> None:
                           "another --out") from None
 
 
+def cmd_export(args) -> int:
+    from mjrl.checkpoint import path_of
+    from mjrl.deploy import load_policy
+    from mjrl.export import FORMATS, check_file, deterministic_module, export
+
+    policy = load_policy(args.run)
+    out = Path(args.out or path_of(args.run).parent / f"policy{FORMATS[args.fmt]}")
+    export(policy, out, args.fmt)
+    largest = check_file(out, policy)
+    if not largest <= 1e-5:
+        raise ExportError(f"{out} disagrees with the policy by {largest:.3g} (more than 1e-5); "
+                          "please report it, with the run")
+    module = deterministic_module(policy)
+    print(f"exported {policy.task} ({policy.config.policy} policy, iteration "
+          f"{policy.iteration}) to {out} ({out.stat().st_size:,} bytes): "
+          f"{', '.join(module.inputs)} -> {', '.join(module.outputs)}; checked against the "
+          f"policy's actions over an episode: largest difference {largest:.1e} (relative "
+          "above 1)")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from mjrl.viz.plots import find_runs, runs_figure
+
+    runs = find_runs(args.runs)
+    groups, metric = runs_figure(runs, args.out, args.metric, args.title)
+    print(f"{metric} curves of {len(runs)} runs in {len(groups)} group(s) into {args.out}: "
+          + "; ".join(f"{label} ({len(members)})" for label, members in groups.items()))
+    return 0
+
+
 def cmd_replay(args) -> int:
     from mjrl.viz import screenshot as shot
 
@@ -423,7 +486,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"train": cmd_train, "eval": cmd_eval, "record": cmd_record,
-                "replay": cmd_replay, "tasks": cmd_tasks, "bench": cmd_bench}
+                "export": cmd_export, "plot": cmd_plot, "replay": cmd_replay,
+                "tasks": cmd_tasks,
+                "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
 

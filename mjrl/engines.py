@@ -29,6 +29,7 @@ import numpy as np
 from mujoco import rollout
 
 from mjrl.errors import ConfigError, PluginError
+from mjrl.physics_data import INTEGRATION
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -110,12 +111,24 @@ class RolloutEngine:
                 skip_checks=True, nstep=sim.task.frame_skip,
                 state=self.state_out[:k], sensordata=self.sensor_out[:k], chunk_size=chunk,
             )
+            fields = sim._data_fields
+            if fields is not None and fields.stage == "last_substep":
+                sim._substep_rows = self._substep_rows(x, control, control_spec, k)
         if ids is None:
             return self.state_out[:, -1], self.sensor_out[:, -1], None
         new_x, new_sensor = sim._x.copy(), sim._sensordata.copy()
         new_x[ids] = self.state_out[:k, -1]
         new_sensor[ids] = self.sensor_out[:k, -1]
         return new_x, new_sensor, None
+
+    def _substep_rows(self, x, control, control_spec, k) -> np.ndarray:
+        """Integration states at the start of the last substep of the k episodes just
+        rolled out (for `DataFields`): the recorded state, the substep's inputs."""
+        sim = self.sim
+        fs, nu = sim.task.frame_skip, sim.model.nu
+        start = self.state_out[:k, fs - 2] if fs > 1 else x
+        qfrc = control[:, -1, nu:] if control_spec & QFRC_SPEC else None
+        return sim._data_fields.integration_rows(start, control[:, -1, :nu], qfrc)
 
     def _control_input(self, action: np.ndarray) -> tuple[np.ndarray, int]:
         sim = self.sim
@@ -141,7 +154,9 @@ class BatchEngine:
 
     The BatchSim's states are written into the batch's rows (``load``) and read
     back after each step; a reset (``start``) also zeroes the warm start and the
-    warning counters.
+    warning counters. For a task with data fields at ``"last_substep"``, a step
+    is ``Batch.rollout`` recording the integration states (the same ``mj_step``
+    calls), so `mjrl.physics_data` can replay the last substep exactly.
     """
 
     def __init__(self, sim):
@@ -187,16 +202,32 @@ class BatchEngine:
         v["ctrl"][:] = u
         before = b.warning[:, self.warn_idx, 1].copy()
         failed = np.zeros(sim.n, dtype=bool)
+        fs = task.frame_skip
+        # DataFields replays the last substep from its integration state: recorded
+        fields = sim._data_fields
+        record = fields is not None and fields.stage == "last_substep"
+        k = sim.n if ids is None else len(ids)
+        if record:
+            rows = np.zeros((k, fs, b.nstate))
+            sim._substep_rows = rows[:, fs - 2] if fs > 1 else \
+                (b.state if ids is None else b.state[ids]).copy()
         try:
             if ids is not None and not len(ids):
                 pass  # every episode is held
-            elif force is None:
-                b.step(ids=ids, nstep=task.frame_skip)
-            else:  # per-substep qfrc_applied; ctrl stays as written into the rows
-                b.rollout(task.frame_skip, force if ids is None else force[ids],
-                          control_spec=QFRC_SPEC, record=(), ids=ids)
+            elif force is None and not record:
+                b.step(ids=ids, nstep=fs)
+            else:  # per-substep qfrc_applied, or the integration states recorded for
+                # DataFields; ctrl stays as written into the rows
+                if force is not None:
+                    force = np.asarray(force, dtype=np.float64)
+                    force = force if ids is None else force[ids]
+                b.rollout(fs, force, control_spec=QFRC_SPEC, ids=ids,
+                          record=(INTEGRATION,) if record else (),
+                          out={INTEGRATION: rows} if record else None)
         except mujoco.batch.SimulationError as exc:  # those episodes kept their state
             failed[exc.ids] = True
+        if record and force is not None:  # the last substep's applied forces
+            sim._substep_rows[:, fields.qfrc_slice] = force[:, -1]
         warned = (b.warning[:, self.warn_idx, 1] != before).any(axis=1) | failed
         x[:, lay["time"].start] = v["time"]
         x[:, lay["qpos"]] = v["qpos"]

@@ -4,7 +4,9 @@
 names it (`xml_owner`, `model_dir`: package resources through
 `importlib.resources`). `State` holds N episodes' simulator states at one
 control step; `forward_states` builds one from positions and velocities with
-exact sensors, for resets; `sensor_slices` maps sensor names to their slices.
+exact sensors, for resets; `sensor_slices` maps sensor names to their slices;
+`coordinate_names`, `actuator_names` and `body_names` name a model's entries
+(for a task's observation and action names).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjrl import physics_data
 from mjrl.errors import PluginError
 
 
@@ -46,6 +49,8 @@ class State:
     models: list | None = field(default=None, repr=False)
     """Per-episode MjModels (``[N]``) when the physical parameters are randomized
     per episode (task option ``randomize``); None: every episode uses ``task.model``."""
+    fields: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    """The task's ``data_fields``, each ``[N, *MjData shape]`` (`mjrl.physics_data`)."""
 
     @property
     def n(self) -> int:
@@ -60,6 +65,18 @@ class State:
             raise PluginError(
                 f"no sensor named {name!r} in the model (sensors: {known}); "
                 "declare it in the MJCF <sensor> block"
+            ) from None
+
+    def data(self, name: str) -> np.ndarray:
+        """MjData field ``name`` of every episode, ``[N, *shape]``; the task must
+        declare it in ``data_fields``."""
+        try:
+            return self.fields[name]
+        except KeyError:
+            declared = ", ".join(self.fields) or "none"
+            raise PluginError(
+                f"MjData field {name!r} is not among the task's data_fields (declared: "
+                f"{declared}); add it to the task's data_fields"
             ) from None
 
 
@@ -111,6 +128,42 @@ def _from_xml_path(path: Path) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(path))
 
 
+_FREE_QPOS = (".x", ".y", ".z", ".qw", ".qx", ".qy", ".qz")
+_FREE_QVEL = (".vx", ".vy", ".vz", ".wx", ".wy", ".wz")
+_BALL_QPOS, _BALL_QVEL = (".qw", ".qx", ".qy", ".qz"), (".wx", ".wy", ".wz")
+
+
+def coordinate_names(model: mujoco.MjModel) -> tuple[list[str], list[str]]:
+    """Names of the entries of qpos ``[nq]`` and qvel ``[nv]``, from the joints: a hinge
+    or slide joint's name; ``<joint>.x, .y, .z, .qw, .qx, .qy, .qz`` (position) and
+    ``<joint>.vx, ..., .wz`` (velocity) for a free joint; ``<joint>.qw, ...`` and
+    ``<joint>.wx, ...`` for a ball joint. An unnamed joint is ``joint<j>``."""
+    qpos, qvel = [""] * model.nq, [""] * model.nv
+    for j in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        kind = int(model.jnt_type[j])
+        pos = {0: _FREE_QPOS, 1: _BALL_QPOS}.get(kind, ("",))
+        vel = {0: _FREE_QVEL, 1: _BALL_QVEL}.get(kind, ("",))
+        qa, va = int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+        for k, suffix in enumerate(pos):
+            qpos[qa + k] = name + suffix
+        for k, suffix in enumerate(vel):
+            qvel[va + k] = name + suffix
+    return qpos, qvel
+
+
+def actuator_names(model: mujoco.MjModel) -> list[str]:
+    """The actuators' names, ``[nu]`` (``a<j>`` for an unnamed one)."""
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, j) or f"a{j}"
+            for j in range(model.nu)]
+
+
+def body_names(model: mujoco.MjModel) -> list[str]:
+    """The bodies' names, ``[nbody]`` (``body<b>`` for an unnamed one)."""
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+            for b in range(model.nbody)]
+
+
 def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     """Map each named sensor to its slice of ``sensordata``."""
     out = {}
@@ -122,11 +175,12 @@ def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
 
 
 def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, step: int,
-                   models: list | None = None) -> State:
+                   models: list | None = None, data_fields=()) -> State:
     """Build a `State` from positions and velocities, computing sensors exactly.
 
     Runs ``mj_forward`` once per episode (with episode i's model from
-    ``models`` if given); meant for resets, not for stepping.
+    ``models`` if given); meant for resets, not for stepping. ``data_fields``:
+    MjData fields to carry as at an initial state (`mjrl.physics_data`).
     """
     qpos = np.asarray(qpos, dtype=np.float64)
     qvel = np.asarray(qvel, dtype=np.float64)
@@ -148,5 +202,7 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
         step=step,
         sensor_slices=sensor_slices(model),
         models=models,
+        fields=physics_data.initial_fields(model, data_fields, qpos, qvel, models=models)
+        if data_fields else {},
     )
 

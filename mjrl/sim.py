@@ -41,6 +41,10 @@ When the task's physical parameters are randomized per episode (task option
 takes precedence. The task hooks ``applied_control`` (actuator failure) and
 ``applied_force`` (process noise, ``qfrc_applied`` for every substep) are
 called once per control step.
+
+MjData fields for the task hooks (``Task.data_fields``, read with
+``state.data(name)``) are computed by `mjrl.physics_data` after every control
+step; a task that declares none pays nothing.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ import numpy as np
 from mjrl.engines import ENGINES, STATE_SPEC
 from mjrl.errors import ConfigError
 from mjrl.model import State, sensor_slices
+from mjrl.physics_data import DataFields
 from mjrl.task import Task
 
 # Lanes start at multiples of this many episodes: the policies act in matrix
@@ -145,7 +150,7 @@ class BatchSim:
             the batch engine and for a task with ``thread_safe = False``.
     """
 
-    _engine = _executor = _lane_sims = None
+    _engine = _executor = _lane_sims = _data_fields = None
 
     def __init__(self, task: Task, n: int, nthread: int | None = None,
                  chunk_size: int | None = None, models: list[mujoco.MjModel] | None = None,
@@ -180,6 +185,9 @@ class BatchSim:
         self._step_time = fs * self._dt
         self._time_index = self.layout["time"].start
         self._min_advance = self._step_time - 0.5 * self._dt
+        if task.data_fields:  # MjData fields for the hooks (mjrl.physics_data)
+            self._data_fields = DataFields(task, self.n, self.nthread)
+        self._substep_rows = None  # integration states before the last substep (engines)
         self._engine = ENGINES[engine](self)
 
     def _check_models(self, models) -> list[mujoco.MjModel]:
@@ -239,6 +247,8 @@ class BatchSim:
             self._x[lo:hi] = lane._x
             self._sensordata[lo:hi] = lane._sensordata
             self.diverged[lo:hi] = lane.diverged
+            if self._data_fields is not None:
+                self._data_fields.assign(lo, hi, lane._data_fields.current)
             self.step_index = max(self.step_index, lane.step_index)
         self._engine.load(~self.diverged)  # continue from here (the warm start restarts)
 
@@ -252,6 +262,8 @@ class BatchSim:
         if self._engine is not None:
             self._engine.close()
             self._engine = None
+        if self._data_fields is not None:
+            self._data_fields.close()
 
     def __del__(self):
         self.close()
@@ -268,6 +280,9 @@ class BatchSim:
         self._x[:] = x
         self._sensordata[:] = np.asarray(state.sensordata, dtype=np.float64)
         self._set_episode_models(state)
+        if self._data_fields is not None:
+            self._data_fields.set_models(self._episode_models)
+            self._data_fields.set_state(state)
         # MuJoCo would reset a non-finite or huge initial state and step on.
         self.diverged[:] = ~(np.isfinite(x).all(1) & (np.abs(x) < MAX_VALUE).all(1))
         self.step_index = state.step
@@ -296,13 +311,18 @@ class BatchSim:
                 step=self.step_index,
                 sensor_slices=self.sensor_slices,
                 models=self._episode_models,
+                fields=self._fields(copy),
             )
         return State(
             qpos=x[:, lay["qpos"]], qvel=x[:, lay["qvel"]],
             act=x[:, lay["act"]] if "act" in lay else x[:, :0],
             sensordata=self._sensordata, time=self._time, step=self.step_index,
             sensor_slices=self.sensor_slices, models=self._episode_models,
+            fields=self._fields(copy),
         )
+
+    def _fields(self, copy: bool) -> dict:
+        return {} if self._data_fields is None else self._data_fields.view(copy)
 
     def step(self, action: np.ndarray, copy: bool = True,
              hold: np.ndarray | None = None) -> State:
@@ -344,6 +364,8 @@ class BatchSim:
             x[self.diverged] = self._x[self.diverged]
             sensor[self.diverged] = self._sensordata[self.diverged]
         self._x, self._sensordata = x, sensor
+        if self._data_fields is not None:
+            self._data_fields.step(ids, self.diverged, self._substep_rows, new_x, new_sensor)
         self.step_index += 1
         return self.state(copy)
 

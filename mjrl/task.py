@@ -18,13 +18,18 @@ episodes in Python.
 
 Stable API (kept backwards-compatible): the class attributes ``name``, ``xml``,
 ``horizon``, ``frame_skip``, ``discount``, ``benchmark``, ``description``,
-``goal_joints``; the methods ``initial_state``, ``observe``, ``cost``,
-``transition_cost``, ``terminal``; the derived ``model``, ``dt``, ``act_dim``,
-``obs_dim``, ``action_bounds``, ``initial_batch``, ``info``, ``validate`` and
-``benchmark_return`` (``benchmark_score``, its former name, still works);
+``goal_joints``, ``data_fields``, ``data_stage``, ``defaults``; the methods
+``initial_state``, ``observe``, ``cost``, ``transition_cost``, ``terminal``,
+``observation_names``, ``action_names``; the derived ``model``, ``dt``,
+``act_dim``, ``obs_dim``, ``action_bounds``, ``initial_batch``, ``info``,
+``validate`` and ``benchmark_return`` (``benchmark_score``, its former name, still works);
 and the optional hooks ``applied_control`` and ``applied_force`` that
 `BatchSim` calls every control step (the task options in
 :mod:`mjrl.task_options` use them for actuator failure and process noise).
+
+Other MjData fields (body poses, contact forces, ...) are declared in
+``data_fields`` and read with ``state.data("name")``, evaluated at the stage
+``data_stage`` says (`mjrl.physics_data`).
 
 Kinematic quantities may come from MuJoCo sensors declared in the MJCF; read
 them with ``state.sensor("name")``. The sensor values follow MuJoCo's
@@ -43,8 +48,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjrl import physics_data
 from mjrl.errors import PluginError
-from mjrl.model import State, forward_states, load_model, xml_owner
+from mjrl.model import (
+    State,
+    actuator_names,
+    coordinate_names,
+    forward_states,
+    load_model,
+    xml_owner,
+)
 
 __all__ = ["State", "Task"]  # State is part of the task API; it lives in mjrl.model
 
@@ -70,11 +83,22 @@ class Task:
         goal_joints: names of joints that only hold a goal (e.g. a target
             body on two slide joints, sampled by ``initial_state`` and never
             moved by any force). Process noise leaves them alone.
+        defaults: tuned training defaults, TrainConfig options by name (e.g.
+            ``{"lr": 0.01, "iterations": 30}``), applied as ``tasks/<task>.toml``
+            is for a built-in task; a ``<task>.toml`` beside the class's module
+            overrides them (`mjrl.config.task_default_layers`).
         thread_safe: True (default) when the hooks are pure functions of their
             arguments, as they should be: then the sampler runs blocks of
             episodes on several threads at once (`mjrl.sim` lanes). Set it to
             False if a hook keeps state between calls (e.g. draws from a
             generator held by the task); the task is then sampled in one lane.
+        data_fields: MjData fields the hooks read with ``state.data(name)``,
+            e.g. ``("xpos", "cfrc_ext")``; computed natively for every episode
+            after every control step and at the initial states.
+        data_stage: when they are evaluated: ``"new_state"`` (at the state after
+            the control step, position and velocity stages, as dm_control) or
+            ``"last_substep"`` (as ``mj_step`` leaves them, followed by
+            ``mj_rnePostConstraint``, as gymnasium); see `mjrl.physics_data`.
 
     ``act_dim`` defaults to the model's actuator count; a task may set it as a
     class attribute to declare the action size it expects, and `validate`
@@ -90,7 +114,10 @@ class Task:
     benchmark: str | None = None
     description: str = ""
     goal_joints: tuple[str, ...] = ()
+    defaults: dict = {}  # read only: a subclass sets its own dict
     thread_safe: bool = True
+    data_fields: tuple[str, ...] = ()
+    data_stage: str = "new_state"
 
     # --- the model -------------------------------------------------------
     @cached_property
@@ -156,6 +183,24 @@ class Task:
         """Which episodes have terminated in ``state``, ``[N]`` bool, or None (never)."""
         return None
 
+    # --- names, for recordings ----------------------------------------------------
+    def observation_names(self) -> list[str] | None:
+        """Names of the observation's entries, ``obs_dim`` strings (recordings label
+        the observation series with them), or None when the task declares none
+        (recordings then say o0, o1, ...). The default observation (qpos, qvel) is
+        named by its joints: ``qpos[<joint>]``, ``qvel[<joint>]`` (`coordinate_names`).
+        A task that overrides `observe` overrides this too; names inherited from a
+        class before it redefined `observe` are checked by `validate` only if they
+        fit, and a recording uses them only if there is one per entry."""
+        if type(self).observe is not Task.observe:
+            return None
+        qpos, qvel = coordinate_names(self.model)
+        return [f"qpos[{n}]" for n in qpos] + [f"qvel[{n}]" for n in qvel]
+
+    def action_names(self) -> list[str]:
+        """Names of the action's entries, ``act_dim`` strings: the actuators' names."""
+        return actuator_names(self.model)
+
     # --- optional hooks, called by BatchSim every control step ------------------
     def applied_control(self, action: np.ndarray) -> np.ndarray:
         """The control ``[N, nu]`` the actuators receive for the policy's ``action``.
@@ -173,7 +218,7 @@ class Task:
     def initial_batch(self, rng: np.random.Generator, n: int) -> State:
         """Sample initial states and run the forward pass once: a ready `State`."""
         qpos, qvel = self.checked_initial_state(rng, n)
-        return forward_states(self.model, qpos, qvel, step=0)
+        return forward_states(self.model, qpos, qvel, step=0, data_fields=self.data_fields)
 
     def checked_initial_state(self, rng: np.random.Generator, n: int
                               ) -> tuple[np.ndarray, np.ndarray]:
@@ -274,6 +319,8 @@ class Task:
                  "make act_dim match the MJCF <actuator> block")
         if m.nu < 1:
             fail("its model has no actuators; add an <actuator> to the MJCF")
+        if self.data_fields:
+            physics_data.check(self)
         rng = np.random.default_rng(0)
         self.checked_initial_state(rng, n)
         state = call("initial_batch()", self.initial_batch, np.random.default_rng(0), n)
@@ -291,7 +338,21 @@ class Task:
             fail(f"terminal() returned shape {np.shape(done)}, expected ({n},) or None")
         self._check_array("observe()", call("observe()", self.observe, next_state),
                           obs.shape, n)
+        names = call("observation_names()", self.observation_names)
+        if names is not None and not self._names_predate_observe() and (
+                len(names) != obs.shape[1] or not all(isinstance(x, str) for x in names)):
+            fail(f"observation_names() gave {len(names)} entries for an observation of "
+                 f"size {obs.shape[1]}; give one string per entry, or None")
         return self
+
+    def _names_predate_observe(self) -> bool:
+        """Whether `observation_names` comes from a base class of the class that defines
+        `observe`: names declared for an observation a subclass then redefined. They
+        are not checked (a recording whose names do not fit says o0, o1, ...)."""
+        mro = type(self).__mro__
+        observe = next(c for c in mro if "observe" in vars(c))
+        names = next(c for c in mro if "observation_names" in vars(c))
+        return observe is not names and issubclass(observe, names)
 
     def _check_array(self, what: str, value, shape: tuple | None, n: int) -> np.ndarray:
         try:
@@ -331,6 +392,9 @@ def _step_states(task: Task, state: State, action: np.ndarray) -> State:
     force = task.applied_force(n, task.frame_skip)
     models = state.models or [task.model] * n
     qpos, qvel = state.qpos.copy(), state.qvel.copy()
+    names = tuple(task.data_fields)
+    if names:
+        fields = physics_data.empty_fields(task.model, names, n)
     for i, m in enumerate(models):
         d = mujoco.MjData(m)
         d.qpos[:], d.qvel[:], d.ctrl[:] = state.qpos[i], state.qvel[i], control[i]
@@ -339,4 +403,9 @@ def _step_states(task: Task, state: State, action: np.ndarray) -> State:
                 d.qfrc_applied[:] = force[i, k]
             mujoco.mj_step(m, d)
         qpos[i], qvel[i] = d.qpos, d.qvel
-    return forward_states(task.model, qpos, qvel, step=state.step + 1, models=state.models)
+        if names:
+            physics_data.read_after_step(m, d, names, task.data_stage, fields, i)
+    out = forward_states(task.model, qpos, qvel, step=state.step + 1, models=state.models)
+    if names:
+        out.fields = fields
+    return out

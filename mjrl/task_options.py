@@ -51,7 +51,7 @@ import mujoco
 import numpy as np
 
 from mjrl.errors import ConfigError, PluginError
-from mjrl.model import State, forward_states
+from mjrl.model import State, actuator_names, coordinate_names, forward_states
 from mjrl.task import Task
 
 OBS_MODELS = ("task", "full", "positions")
@@ -195,7 +195,7 @@ class OptionsTask(Task):
         self.base = base
         self.options = options.validate()
         for attr in ("name", "xml", "horizon", "frame_skip", "discount", "benchmark",
-                     "description", "goal_joints"):
+                     "description", "goal_joints", "data_fields", "data_stage"):
             setattr(self, attr, getattr(base, attr))
         self.rng = np.random.default_rng(0)
         # observe/applied_control/applied_force draw from self.rng when noisy
@@ -225,7 +225,8 @@ class OptionsTask(Task):
         qpos, qvel = self.base.checked_initial_state(rng, n)
         self.rng = np.random.default_rng(int(rng.integers(2**63)))
         models = self.episode_models(n) if any(self.options.randomize.values()) else None
-        return forward_states(self.model, qpos, qvel, step=0, models=models)
+        return forward_states(self.model, qpos, qvel, step=0, models=models,
+                              data_fields=self.data_fields)
 
     def episode_models(self, n: int) -> list[mujoco.MjModel]:
         """n copies of the model with randomized parameters (see module docstring)."""
@@ -239,9 +240,10 @@ class OptionsTask(Task):
         rng = np.random.default_rng(12345)
         qpos, qvel = self.base.initial_state(rng, 4)
         qvel = np.asarray(qvel, dtype=np.float64)
-        a = self.base.observe(forward_states(self.model, qpos, qvel, 0))
+        fields = self.data_fields
+        a = self.base.observe(forward_states(self.model, qpos, qvel, 0, data_fields=fields))
         b = self.base.observe(forward_states(self.model, qpos, qvel + rng.normal(size=qvel.shape)
-                                             + 0.5, 0))
+                                             + 0.5, 0, data_fields=fields))
         a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
         same = np.all(np.abs(a - b) <= 1e-9 * (1.0 + np.abs(a)), axis=0)
         if not same.any():
@@ -259,6 +261,25 @@ class OptionsTask(Task):
         if self.options.obs_noise:
             o = o + self.options.obs_noise * self.rng.standard_normal(o.shape)
         return o
+
+    def observation_names(self) -> list[str] | None:
+        """The wrapped task's names (of the kept columns with ``obs=positions``); with
+        ``obs=full`` qpos, qvel and act by the model's joints and actuators."""
+        if self.options.obs == "full":
+            m = self.model
+            qpos, qvel = coordinate_names(m)
+            act = [""] * m.na
+            for j, name in enumerate(actuator_names(m)):
+                for k in range(int(m.actuator_actnum[j])):
+                    act[int(m.actuator_actadr[j]) + k] = f"act[{name}]" + (f"[{k}]" if k else "")
+            return [f"qpos[{n}]" for n in qpos] + [f"qvel[{n}]" for n in qvel] + act
+        names = self.base.observation_names()
+        if names is None or self.options.obs != "positions":
+            return names
+        return [names[j] for j in self.position_columns]
+
+    def action_names(self) -> list[str]:
+        return self.base.action_names()
 
     # --- the plant --------------------------------------------------------------------
     def cost(self, state, action):

@@ -33,7 +33,7 @@ from mjrl import atomic
 from mjrl.learner import evaluate
 from mjrl.viz.blueprint import build_blueprint
 from mjrl.viz.curves import curve_entities, log_curves
-from mjrl.viz.episodes import Episode, actuator_names, episodes_from_trajectories, log_episode
+from mjrl.viz.episodes import Episode, episodes_from_trajectories, log_episode, task_names
 
 
 class Recording:
@@ -80,9 +80,9 @@ class Recording:
             rec.send_blueprint(build_blueprint(model, self.episodes, curves),
                                make_active=False, make_default=True)
             rec.send_recording_name(self.name)
-            names = actuator_names(model)
+            actions, observations = task_names(self.task)
             for ep in self.episodes:
-                log_episode(rec, model, ep, names)
+                log_episode(rec, model, ep, actions, observations)
             log_curves(rec, self.metrics)
             rec.flush()
         finally:

@@ -1,12 +1,21 @@
 """mjrl: policy gradients (REINFORCE with a baseline) on MuJoCo tasks."""
 
-from mjrl.config import TrainConfig, load_toml
-from mjrl.deploy import TrainedPolicy, load_policy
-from mjrl.errors import MjrlError
-from mjrl.registry import make, names, register
-from mjrl.task import State, Task
-from mjrl.task_options import TaskOptions, with_options
-from mjrl.train import TrainResult, train
+from mjrl.errors import MjrlError, interrupted_while_importing
+
+try:  # torch, MuJoCo and the rest take a moment; Ctrl-C meanwhile ends the mjrl command
+    # adapters: task names gym:<id> and dmc:<domain>-<task> (registered on import)
+    from mjrl import adapters as _adapters  # noqa: F401
+    from mjrl import envs as _envs
+    from mjrl import registry as _registry
+    from mjrl.config import TrainConfig, load_toml
+    from mjrl.deploy import TrainedPolicy, load_policy
+    from mjrl.registry import make, names, register
+    from mjrl.task import State, Task
+    from mjrl.task_options import TaskOptions, with_options
+    from mjrl.train import TrainResult, train
+except KeyboardInterrupt:
+    interrupted_while_importing()
+    raise
 
 __all__ = [
     "MjrlError", "State", "Task", "TrainConfig", "TrainResult", "TrainedPolicy", "load_policy",
@@ -14,12 +23,6 @@ __all__ = [
 ]
 __version__ = "0.1.0"
 
-# Task names gym:<id> and dmc:<domain>-<task> make adapters (registered on import).
-from mjrl import adapters as _adapters  # noqa: E402, F401
-
 # Every task is also a gymnasium environment, "mjrl/<task>-v0" (built when made).
-from mjrl import envs as _envs  # noqa: E402
-from mjrl import registry as _registry  # noqa: E402
-
 _registry.on_register(_envs.register_gym_env)  # tasks registered later, too
 _registry.on_discovered(_envs.register_gym_envs)  # now, or once the plugins are imported

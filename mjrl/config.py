@@ -49,6 +49,12 @@ def _f(section: str, default, help: str, **kw):
     return field(default=default, metadata=metadata)
 
 
+# Options added after runs were first written, with the value that gives the
+# algorithm those runs were trained with: a resumed old run (its checkpoint and its
+# config.toml) samples and steps as it did.
+BEFORE_OPTIONS = {"sampling": "episodes", "npg_fisher_fraction": 1.0}
+
+
 @dataclass
 class TrainConfig:
     """Everything a training run depends on. Saved as ``config.toml`` in the run.

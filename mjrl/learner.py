@@ -38,7 +38,7 @@ import torch
 from mjrl import checkpoint, registry
 from mjrl.actors import supports_slots
 from mjrl.baselines import Baseline, make_baseline
-from mjrl.config import TrainConfig, to_toml
+from mjrl.config import BEFORE_OPTIONS, TrainConfig, to_toml
 from mjrl.errors import CheckpointError, ConfigError
 from mjrl.estimators import explained_variance, normalize, psi
 from mjrl.normalizer import ObsNormalizer
@@ -241,12 +241,6 @@ def policy_of(config: TrainConfig, obs_dim: int, act_dim: int, horizon: int) -> 
 
 def _optimizer_state(baseline) -> dict:
     return baseline.optimizer.state_dict() if hasattr(baseline, "optimizer") else {}
-
-
-# Options added after checkpoints were first written, with the value that gives the
-# algorithm those checkpoints were trained with: a resumed old run samples and
-# steps as it did (its products still round as today's code rounds them).
-BEFORE_OPTIONS = {"sampling": "episodes", "npg_fisher_fraction": 1.0}
 
 
 def config_of(payload: dict, origin: str = "checkpoint") -> TrainConfig:

@@ -30,7 +30,7 @@ from pathlib import Path
 import mujoco
 
 from mjrl import atomic, checkpoint
-from mjrl.config import TrainConfig, is_run_config, read_toml, to_toml
+from mjrl.config import BEFORE_OPTIONS, TrainConfig, is_run_config, read_toml, to_toml
 from mjrl.errors import RunDirError
 
 try:
@@ -280,8 +280,10 @@ def write_config(run_dir: Path, config: TrainConfig) -> None:
 
 def read_run_config(path: Path) -> TrainConfig:
     """The `TrainConfig` a run's ``config.toml`` holds (`write_config` wrote it: an option
-    it leaves out is unset). Raises `ConfigError` if it is unreadable or invalid."""
+    it leaves out is unset, or takes its `BEFORE_OPTIONS` value). Raises `ConfigError` if
+    it is unreadable or invalid."""
     data = read_toml(path)
     if is_run_config(path):
-        data = {**{f.name: None for f in fields(TrainConfig) if f.default is None}, **data}
+        data = {**BEFORE_OPTIONS,
+                **{f.name: None for f in fields(TrainConfig) if f.default is None}, **data}
     return TrainConfig().with_overrides(data, origin=str(path)).validate()

@@ -29,10 +29,18 @@ from mjrl.actors import SlotActor
 from mjrl.errors import PluginError
 from mjrl.lanes import Turn, run_lanes
 from mjrl.normalizer import ObsNormalizer
-from mjrl.rollout import _checked, _normalizer_fn, _observe, sample_seeded, torch_threads
+from mjrl.rollout import (
+    _checked,
+    _cost_name,
+    _normalizer_fn,
+    _observe,
+    _terminal,
+    sample_seeded,
+    torch_threads,
+)
 from mjrl.seeding import EpisodeSeeds, SlotSeeds
 from mjrl.sim import BatchSim
-from mjrl.trajectories import Trajectories
+from mjrl.trajectories import FLOAT32_MAX, Trajectories
 
 
 def sample_share(policy, sim, normalizer: ObsNormalizer, seeds: EpisodeSeeds | SlotSeeds,
@@ -137,8 +145,12 @@ def _pack(streams: list[_Streams], task, H: int, normalize) -> Trajectories:
         rows = st.step[tt, ss]
         cols = offset[ss] + st.episode[tt, ss]
         c = st.cost[tt, ss]
-        if not np.isfinite(c).all():
-            raise PluginError(f"task {task.name!r}: cost() returned non-finite values")
+        ok = np.abs(c) <= FLOAT32_MAX  # NaN, inf and beyond float32 are not
+        if not ok.all():
+            value = c[np.flatnonzero(~ok)[0]]
+            what = ("non-finite values" if not np.isfinite(value)
+                    else "values beyond float32's range")
+            raise PluginError(f"task {task.name!r}: cost() returned {what} ({value:g})")
         cost[rows, cols] = c
         mask[rows, cols] = 1.0
         raw_obs[rows, cols] = st.raw_obs[tt, ss]
@@ -190,50 +202,69 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
     length = np.zeros(n, dtype=np.intp)  # running steps of the current episode
     start, noise = seeds.episodes(task, global_slots, k, H)
     state = sim.set_state(start)
-    o = _observe(task, state, n, obs_dim)
-    t = 0
-    for t in range(T):
-        if stop is not None and stop.is_set():
-            break
-        if record_qpos:
-            qpos[t] = state.qpos
-        time[t] = state.time
-        raw_obs[t] = o
-        normalize(o, out=obs[t])
-        step[t], episode[t] = h, k
-        eps = torch.from_numpy(noise[slots, np.minimum(h, H - 1)])
-        a_np = actor(torch.from_numpy(obs[t]), torch.from_numpy(h.astype(np.int64)), eps).numpy()
-        act[t] = a_np
-        a_np = a_np.astype(np.float64)
-        next_state = step_fn(a_np, copy=False)
-        cost[t] = _checked(task.name, task.transition_cost(state, a_np, next_state), (n,),
-                           "cost()")
-        diverged = sim.diverged.copy()  # during this step: its row was good before
-        d = task.terminal(next_state)
-        done = (np.zeros(n, dtype=bool) if d is None
-                else np.asarray(d, dtype=bool).reshape(n)) & ~diverged
-        running[t] = ~diverged
-        length += ~diverged
-        h += 1
-        reached = ~diverged & ~done & (h >= H)
-        ended = diverged | done | reached
-        state = next_state
-        if ended.any():
-            ids = np.flatnonzero(ended)
-            final = np.zeros((len(ids), obs_dim))
-            if reached.any():
-                final[reached[ids]] = _observe(task, state, n, obs_dim)[reached]
-            episodes.add(ids, k[ids], length[ids], done[ids], diverged[ids],
-                         np.zeros(len(ids), dtype=bool), final,
-                         None if qpos is None else state.qpos[ids], state.time[ids])
-            k[ids] += 1
-            h[ids] = 0
-            length[ids] = 0
-            if t + 1 < T:
-                start, fresh = seeds.episodes(task, global_slots[ids], k[ids], H)
-                state = sim.start_episodes(ids, start)
-                noise[ids] = fresh
-        o = _observe(task, state, n, obs_dim)
+    cost_name = _cost_name(task)
+    # The task hook being called and the batch step it is at, for a fault's message:
+    # a hook that raises is the plugin's fault, like one returning the wrong shape.
+    hook, at = "observe()", 0
+    try:
+        o = _observe(task, state, n, obs_dim, 0)
+        for t in range(T):
+            if stop is not None and stop.is_set():
+                break
+            if record_qpos:
+                qpos[t] = state.qpos
+            time[t] = state.time
+            raw_obs[t] = o
+            normalize(o, out=obs[t])
+            step[t], episode[t] = h, k
+            eps = torch.from_numpy(noise[slots, np.minimum(h, H - 1)])
+            a_np = actor(torch.from_numpy(obs[t]), torch.from_numpy(h.astype(np.int64)),
+                         eps).numpy()
+            act[t] = a_np
+            a_np = a_np.astype(np.float64)
+            hook = None
+            next_state = step_fn(a_np, copy=False)
+            hook, at = cost_name, t
+            cost[t] = _checked(task.name, task.transition_cost(state, a_np, next_state),
+                               (n,), cost_name, t)
+            diverged = sim.diverged.copy()  # during this step: its row was good before
+            hook = "terminal()"
+            d = task.terminal(next_state)
+            done = (np.zeros(n, dtype=bool) if d is None
+                    else _terminal(task.name, d, n, t)) & ~diverged
+            hook = None
+            running[t] = ~diverged
+            length += ~diverged
+            h += 1
+            reached = ~diverged & ~done & (h >= H)
+            ended = diverged | done | reached
+            state = next_state
+            if ended.any():
+                ids = np.flatnonzero(ended)
+                final = np.zeros((len(ids), obs_dim))
+                if reached.any():
+                    hook, at = "observe()", t + 1
+                    final[reached[ids]] = _observe(task, state, n, obs_dim, t + 1)[reached]
+                    hook = None
+                episodes.add(ids, k[ids], length[ids], done[ids], diverged[ids],
+                             np.zeros(len(ids), dtype=bool), final,
+                             None if qpos is None else state.qpos[ids], state.time[ids])
+                k[ids] += 1
+                h[ids] = 0
+                length[ids] = 0
+                if t + 1 < T:
+                    start, fresh = seeds.episodes(task, global_slots[ids], k[ids], H)
+                    state = sim.start_episodes(ids, start)
+                    noise[ids] = fresh
+            hook, at = "observe()", t + 1
+            o = _observe(task, state, n, obs_dim, t + 1)
+    except PluginError:
+        raise
+    except Exception as exc:
+        if hook is None:
+            raise
+        raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())} (at batch step {at})") from None
     if stop is not None and stop.is_set():
         return None  # another lane failed: run_lanes raises its error
     live = np.flatnonzero(length > 0)  # still running at T: cut by the budget

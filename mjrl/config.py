@@ -49,6 +49,12 @@ def _f(section: str, default, help: str, **kw):
     return field(default=default, metadata=metadata)
 
 
+# Options added after runs were first written, with the value that gives the
+# algorithm those runs were trained with: a resumed old run (its checkpoint and its
+# config.toml) samples and steps as it did.
+BEFORE_OPTIONS = {"sampling": "episodes", "npg_fisher_fraction": 1.0}
+
+
 @dataclass
 class TrainConfig:
     """Everything a training run depends on. Saved as ``config.toml`` in the run.
@@ -228,6 +234,8 @@ class TrainConfig:
         need(self.seed >= 0, "seed", "it must be 0 or more")
         need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
              "give a task name as `mjrl tasks` lists it")
+        need("\x00" not in self.task_file, "task_file",
+             "a file name cannot contain a NUL character")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -331,6 +339,13 @@ def read_toml(path: str | Path | Traversable) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     if isinstance(data.get("train"), dict):
+        outside = [k for k in data if k != "train"]
+        if outside:
+            key = outside[0]
+            what = f"table [{key}]" if isinstance(data[key], dict) else f"key {key!r}"
+            raise ConfigError(
+                f"config file {path}: {what} is outside the [train] table, where every "
+                "option goes; move it under [train] (or remove it)")
         data = data["train"]
     return data
 

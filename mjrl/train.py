@@ -37,7 +37,7 @@ import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import torch
@@ -56,10 +56,12 @@ from mjrl.rollout import torch_threads
 from mjrl.rundir import (
     MUJOCO_LOG,
     MetricsLog,
+    RunLock,
     check_writable,
     default_run_dir,
     mujoco_log,
     prepare_run_dir,
+    read_run_config,
     write_config,
     writing,
 )
@@ -74,6 +76,7 @@ class TrainResult:
     metrics: list[dict] = field(default_factory=list)
     eval_cost_mean: float = math.nan
     eval_cost_std: float = math.nan
+    eval_diverged: int = 0
     learner: Learner | None = None
 
 
@@ -196,6 +199,7 @@ class Trainer:
         # The iteration the checkpoint on disk holds; None until one is written.
         self.checkpoint_iteration: int | None = learner.iteration if counters else None
         self.stop_signal: int | None = None
+        self.finishing = False  # the iterations are done and checkpointed
         self._t_start = time.perf_counter()
 
     # The signal handler: the first signal asks the loop to stop after the
@@ -204,8 +208,14 @@ class Trainer:
         if self.stop_signal is None:
             self.stop_signal = signum
             name = signal.Signals(signum).name
-            sys.stderr.write(f"\nmjrl: {name} received: finishing the current iteration, then "
-                             "writing a checkpoint (send it again to stop at once)\n")
+            if self.finishing:
+                sys.stderr.write(f"\nmjrl: {name} received: checkpoint {self.checkpoint_path} "
+                                 f"is written (iteration {self.checkpoint_iteration}); "
+                                 "finishing the final evaluation and recording (send it "
+                                 "again to stop at once)\n")
+            else:
+                sys.stderr.write(f"\nmjrl: {name} received: finishing the current iteration, "
+                                 "then writing a checkpoint (send it again to stop at once)\n")
             sys.stderr.flush()
             return
         raise TrainingInterrupted(signum, self.run_dir, self.checkpoint_iteration,
@@ -240,6 +250,7 @@ class Trainer:
                                 unit="step")
             else:
                 bar = _progress(cfg.iterations, self.progress, initial=learner.iteration)
+            pending = None  # the exception ending the run, if one does
             try:
                 self.log.open()
                 while learner.iteration < cfg.iterations and self.stop_signal is None \
@@ -249,12 +260,15 @@ class Trainer:
                 if self.stop_signal is not None:
                     reason = "interrupted"
                     raise TrainingInterrupted(self.stop_signal, self.run_dir, learner.iteration)
+                self.finishing = True
                 bar.close()
                 sampler.close()
                 result = self._finish(threads)
                 reason = "finished"
-            except KeyboardInterrupt:
-                reason = "interrupted"
+            except BaseException as exc:
+                pending = exc
+                if isinstance(exc, KeyboardInterrupt):
+                    reason = "interrupted"
                 raise
             finally:
                 bar.close()
@@ -262,9 +276,25 @@ class Trainer:
                 learner.close()
                 learner.fit_beside_sampling = False
                 self.log.close()
-                for cb in self.callbacks:
-                    cb.on_exit(self, reason)
+                self._exit_callbacks(reason, pending)
+        if self.stop_signal is not None:  # a signal during the final evaluation or recording
+            raise TrainingInterrupted(self.stop_signal, self.run_dir, learner.iteration)
         return result
+
+    def _exit_callbacks(self, reason: str, pending: BaseException | None) -> None:
+        """Every callback's ``on_exit``. While an exception already ends the run, a
+        callback's own failure (say, the recording on the same full disk) is dropped,
+        so the user sees the first fault; otherwise the first failure is raised after
+        every callback has run."""
+        error = None
+        for cb in self.callbacks:
+            try:
+                cb.on_exit(self, reason)
+            except BaseException as exc:
+                if pending is None and error is None:
+                    error = exc
+        if error is not None:
+            raise error
 
     def _iterate(self, sampler, bar) -> None:
         cfg, learner = self.config, self.learner
@@ -281,24 +311,35 @@ class Trainer:
         for cb in self.callbacks:
             cb.on_iteration(self, m)
         if m["skipped_update"]:
-            bar.write(f"mjrl: iteration {learner.iteration}: non-finite loss ({m['loss']}) or "
-                      f"gradient norm ({m['grad_norm']}); update skipped "
-                      f"({self.consecutive_skips} in a row, limit {cfg.max_skipped_updates})",
-                      file=sys.stderr)
+            reason = m.get("skip_reason", "gradient")
+            bar.write(f"mjrl: iteration {learner.iteration}: {_skip_text(reason, m)}; update "
+                      f"skipped ({self.consecutive_skips} in a row, limit "
+                      f"{cfg.max_skipped_updates})", file=sys.stderr)
             if self.consecutive_skips >= cfg.max_skipped_updates:
-                kept = ("no checkpoint was written yet" if self.checkpoint_iteration is None
-                        else f"the last good checkpoint is {self.checkpoint_path} "
-                        f"(iteration {self.checkpoint_iteration})")
-                raise TrainingError(
-                    f"{self.consecutive_skips} consecutive updates had a non-finite loss or "
-                    f"gradient; stopping: {kept}. Try a lower --lr or a --max-grad-norm, "
-                    "in a new run"
-                )
+                raise TrainingError(f"{_stop_text(reason, self.consecutive_skips)}; stopping: "
+                                    f"{self._kept()}. {SKIP_ADVICE[reason]}")
         elif learner.iteration % cfg.checkpoint_every == 0:
             self.save_checkpoint()
 
+    def _kept(self) -> str:
+        return ("no checkpoint was written yet" if self.checkpoint_iteration is None
+                else f"the last good checkpoint is {self.checkpoint_path} "
+                f"(iteration {self.checkpoint_iteration})")
+
     def save_checkpoint(self) -> None:
-        """Write everything needed to continue the run, atomically."""
+        """Write everything needed to continue the run, atomically.
+
+        ``metrics.jsonl`` is flushed to disk first, so a checkpoint never counts
+        lines that a power cut could take back. A learner whose parameters or
+        statistics are not finite is never written: the last good checkpoint stays.
+        """
+        bad = _nonfinite(self.learner)
+        if bad:
+            raise TrainingError(
+                f"iteration {self.learner.iteration}: the {bad} became non-finite; stopping "
+                f"without checkpointing it: {self._kept()}. Try a lower --lr, --baseline-lr "
+                "or a --max-grad-norm, in a new run")
+        self.log.sync()
         payload = self.learner.state_dict()
         payload["progress"] = {
             "env_steps": self.env_steps,
@@ -317,7 +358,44 @@ class Trainer:
         ev = evaluate(learner, cfg.eval_episodes, threads=threads)
         result.eval_cost_mean = float(ev.episode_cost.mean())
         result.eval_cost_std = float(ev.episode_cost.std(unbiased=False))
+        result.eval_diverged = int(ev.diverged.sum())
         return result
+
+
+def _skip_text(reason: str, m: dict) -> str:
+    if reason == "no_env_step":
+        return "no finite env step (every episode diverged at its first step)"
+    if reason == "parameters":
+        return (f"the update made the parameters non-finite (loss {m['loss']}, gradient norm "
+                f"{m['grad_norm']}); they are restored")
+    return f"non-finite loss ({m['loss']}) or gradient norm ({m['grad_norm']})"
+
+
+def _stop_text(reason: str, k: int) -> str:
+    if reason == "no_env_step":
+        return (f"{k} consecutive iterations had no finite env step (every episode diverged "
+                "at its first step)")
+    if reason == "parameters":
+        return f"{k} consecutive updates made the parameters non-finite"
+    return f"{k} consecutive updates had a non-finite loss or gradient"
+
+
+SKIP_ADVICE = {
+    "gradient": "Try a lower --lr or a --max-grad-norm, in a new run",
+    "parameters": "Try a lower --lr or a --max-grad-norm, in a new run",
+    "no_env_step": "The physics diverges at once: check the task's --task-option values "
+                   "and its model (actuator gears, masses, time step), in a new run",
+}
+
+
+def _nonfinite(learner: Learner) -> str:
+    """Which of the learner's parameters and statistics hold a non-finite value ('' if none)."""
+    parts = {"policy parameters": learner.policy.state_dict(),
+             "baseline parameters": learner.baseline.state_dict(),
+             "observation statistics": learner.normalizer.state_dict()}
+    return ", ".join(name for name, sd in parts.items()
+                     if any(isinstance(v, torch.Tensor) and v.is_floating_point()
+                            and not bool(torch.isfinite(v).all()) for v in sd.values()))
 
 
 def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: bool = False,
@@ -329,10 +407,11 @@ def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: 
     Raises `TrainingInterrupted` on SIGINT/SIGTERM (after a checkpoint).
     """
     learner = build(config)
-    run_dir = prepare_run_dir(Path(run_dir or default_run_dir(config.task)), overwrite)
-    write_config(run_dir, config)
-    callbacks = [*callbacks, RecorderCallback(run_dir, learner)]
-    return Trainer(learner, run_dir, progress=progress, callbacks=callbacks).run()
+    run_dir = Path(run_dir or default_run_dir(config.task))
+    with prepare_run_dir(run_dir, overwrite):  # locked until the run ends
+        write_config(run_dir, config)
+        callbacks = [*callbacks, RecorderCallback(run_dir, learner)]
+        return Trainer(learner, run_dir, progress=progress, callbacks=callbacks).run()
 
 
 # Options that may change when a run is resumed: they do not alter what is learned.
@@ -347,8 +426,10 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
     """Continue the run in ``run_dir`` from its checkpoint, with its saved config.
 
     ``overrides`` may change the options in `RESUMABLE` (e.g. raise
-    ``iterations``); anything else would change the run, so it is refused.
-    ``metrics.jsonl`` is cut back to the checkpoint's iteration first.
+    ``iterations``); anything else would change the run, so it is refused, as
+    is a checkpoint whose config differs from the run's ``config.toml``.
+    ``metrics.jsonl`` is cut back to the checkpoint's iteration first. The run
+    directory is locked before anything is read (`mjrl.rundir.RunLock`).
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -360,10 +441,17 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
             f"cannot resume {run_dir}: it has no {checkpoint.NAME} (the run stopped before its "
             f"first checkpoint); start it again with `mjrl train --out {run_dir} --overwrite`"
         )
+    with RunLock(run_dir):  # until the run ends: a process still writing it would move on
+        return _resume(run_dir, path, overrides or {}, progress, callbacks)
+
+
+def _resume(run_dir: Path, path: Path, overrides: dict, progress: bool,
+            callbacks: Sequence[Callback]) -> TrainResult:
     payload = checkpoint.load(path)
     saved = config_of(payload, origin=str(path))
-    cfg = saved.with_overrides(overrides or {}, origin="resume")
-    changed = [k for k in (overrides or {}) if k not in RESUMABLE
+    _check_run_config(run_dir, saved, payload)
+    cfg = saved.with_overrides(overrides, origin="resume")
+    changed = [k for k in overrides if k not in RESUMABLE
                and getattr(cfg, k) != getattr(saved, k)]
     if changed:
         raise ConfigError(
@@ -384,12 +472,64 @@ def resume(run_dir: str | Path, overrides: dict | None = None, *, progress: bool
     learner = build(cfg)
     learner.load_state_dict(payload)
     check_writable(run_dir)
-    history = MetricsLog(run_dir / "metrics.jsonl").truncate(learner.iteration)
-    write_config(run_dir, cfg)
+    log = MetricsLog(run_dir / "metrics.jsonl")
+    history = log.truncate(learner.iteration)
     counters = payload.get("progress") or {"env_steps": sum(m["env_steps_iter"] for m in history)}
+    _warn_missing_metrics(log, history, int(counters.get("metrics_lines", learner.iteration)),
+                          learner.iteration)
+    write_config(run_dir, cfg)
     callbacks = [*callbacks, RecorderCallback(run_dir, learner, history)]
     return Trainer(learner, run_dir, progress=progress, callbacks=callbacks, history=history,
                    counters=counters).run()
+
+
+def _check_run_config(run_dir: Path, saved: TrainConfig, payload: dict) -> None:
+    """Refuse a checkpoint that is not the run's: its task, or an option that a
+    resume may not change, differs from the run's ``config.toml`` (a checkpoint
+    copied from another run, or a config.toml edited by hand)."""
+    where = run_dir / checkpoint.NAME
+    task = payload.get("task")
+    if task is not None and task != saved.task:
+        raise CheckpointError(
+            f"{where} holds a policy of task {task!r} but a config of task {saved.task!r}; it "
+            "is damaged or pieced together: resume from an intact copy, or start a new run")
+    path = run_dir / "config.toml"
+    if not path.exists():
+        return  # nothing to compare; the resume writes it
+    fix = (f"a resume continues the checkpoint's run: restore config.toml (or delete it to "
+           f"take the checkpoint's config), or start a new run with --config {path}")
+    try:
+        on_disk = read_run_config(path)
+    except ConfigError as exc:
+        raise ConfigError(f"cannot resume {run_dir}: {exc}; {fix}") from None
+    differ = [f.name for f in fields(TrainConfig) if f.name not in RESUMABLE
+              and getattr(on_disk, f.name) != getattr(saved, f.name)]
+    if differ:
+        shown = "; ".join(f"{k} = {getattr(on_disk, k)!r} in config.toml, "
+                          f"{getattr(saved, k)!r} in {checkpoint.NAME}" for k in differ[:3])
+        more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+        raise ConfigError(
+            f"{path} does not match {where} ({shown}{more}): config.toml was edited, or the "
+            f"checkpoint comes from another run; {fix}")
+
+
+def _warn_missing_metrics(log: MetricsLog, history: list[dict], expected: int,
+                          iteration: int) -> None:
+    """Say so when ``metrics.jsonl`` holds fewer intact lines than the checkpoint counted:
+    the run goes on (the checkpoint is what it continues from), without those lines."""
+    if len(history) >= expected:
+        return
+    have = {int(r["iteration"]) for r in history}
+    missing = [i for i in range(1, iteration + 1) if i not in have]
+    listed = ", ".join(map(str, missing[:5])) + (f", ... ({len(missing)} in all)"
+                                                 if len(missing) > 5 else "")
+    unreadable = (f"; {log.unreadable} unreadable line{'s' * (log.unreadable != 1)} dropped"
+                  if log.unreadable else "")
+    sys.stderr.write(
+        f"mjrl: warning: {log.path} holds {len(history)} intact lines of the {expected} its "
+        f"checkpoint counted (missing: iteration{'s' * (len(missing) != 1)} {listed}"
+        f"{unreadable}); the run continues without them\n")
+    sys.stderr.flush()
 
 
 def _progress(total: int, enabled: bool, initial: int = 0, unit: str = "it"):

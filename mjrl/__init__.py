@@ -1,4 +1,7 @@
-"""mjrl: policy gradients (REINFORCE with a baseline) on MuJoCo tasks."""
+"""mjrl: policy gradients on MuJoCo tasks: REINFORCE with a baseline, GAE, the natural gradient.
+
+`mjrl.config.describe_algorithm` names the one a config runs.
+"""
 
 from mjrl.config import TrainConfig, load_toml
 from mjrl.errors import MjrlError

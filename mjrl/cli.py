@@ -15,9 +15,11 @@ from mjrl.config import (
     SECTIONS,
     TrainConfig,
     coerce,
+    describe_algorithm,
     fit_task_defaults,
     for_task,
     is_run_config,
+    load_toml,
     npg_ignores_lr,
     read_toml,
 )
@@ -76,12 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     t = sub.add_parser("train", help="train a policy (default task: cartpole-swingup)",
-                       description="Train a Gaussian MLP policy with REINFORCE and a learned "
-                       "value baseline. Writes config.toml, metrics.jsonl, checkpoint.pt and "
-                       "episodes.rrd into the run directory. Option values come from, lowest "
-                       "to highest: the defaults shown below, the task's tuned defaults "
-                       "(tasks/<task>.toml, when it has one), the --config file, the flags; "
-                       "the run's config.toml records the values used.")
+                       description="Train a Gaussian policy by a policy gradient: REINFORCE "
+                       "(cost-to-go minus a learned baseline) with Adam by default; a task's "
+                       "tuned defaults may choose GAE advantages or the natural gradient, and "
+                       "the first line printed names the algorithm a run uses. Writes "
+                       "config.toml, metrics.jsonl, checkpoint.pt and episodes.rrd into the "
+                       "run directory. Option values come from, lowest to highest: the "
+                       "defaults shown below, the task's tuned defaults (tasks/<task>.toml, "
+                       "when it has one), the --config file, the flags; the run's config.toml "
+                       "records the values used.")
     t.add_argument("task_name", nargs="?", metavar="TASK", help="task to train (see `mjrl tasks`)")
     t.add_argument("--config", help="TOML file of training options ([train] table)")
     t.add_argument("--out", help="run directory (default: runs/<task>-<timestamp>)")
@@ -203,17 +208,35 @@ def _resume(args):
     return resume(args.resume, overrides, progress=not args.no_progress)
 
 
+def _describe_saved(run_dir: str) -> str | None:
+    """`describe_algorithm` of the run in ``run_dir`` (its ``config.toml``), or None
+    when it has no readable one (resuming then reports what is wrong)."""
+    from mjrl import registry
+
+    try:
+        cfg = load_toml(Path(run_dir) / "config.toml").validate()
+        task = registry.make(cfg.task, task_file=cfg.task_file or None,
+                             options=cfg.task_options)
+    except MjrlError:
+        return None
+    return describe_algorithm(cfg, task)
+
+
 def cmd_train(args) -> int:
     from mjrl import registry
     from mjrl.train import train
 
     if args.resume:
+        algorithm = _describe_saved(args.resume)
+        if algorithm is not None:
+            print(f"algorithm: {algorithm}", flush=True)
         result = _resume(args)
         cfg = result.config
     else:
         cfg = config_from_args(args)
         # fail fast on an unknown or broken task, before any directory is made
-        registry.make(cfg.task, task_file=cfg.task_file or None, options=cfg.task_options)
+        task = registry.make(cfg.task, task_file=cfg.task_file or None, options=cfg.task_options)
+        print(f"algorithm: {describe_algorithm(cfg, task)}", flush=True)
         result = train(cfg, args.out, overwrite=args.overwrite, progress=not args.no_progress)
     if not result.metrics:
         print(f"run directory: {result.run_dir} (no iterations)")

@@ -387,6 +387,64 @@ def npg_ignores_lr(cfg: TrainConfig, given: dict, origins: list[tuple[dict, str]
                 f"tasks/{cfg.task}.toml")
 
 
+# The baselines' names in a sentence ("cost-to-go minus an MLP baseline").
+_BASELINE_NAMES = {"time-mean": "a time-mean", "linear": "a linear", "mlp": "an MLP"}
+_UPDATE_NAMES = {"adam": "Adam", "sgd": "SGD"}
+
+
+def is_plain_reinforce(cfg: TrainConfig) -> bool:
+    """Whether ``cfg`` trains with REINFORCE itself: an unbiased estimator of its
+    discount convention's gradient (form 1, form 2, or form 2 minus a learned
+    baseline, GAE lambda = 1) stepped by Adam or SGD, not by the natural gradient."""
+    return cfg.gae_lambda == 1.0 and cfg.optimizer in _UPDATE_NAMES
+
+
+def describe_algorithm(cfg: TrainConfig, task=None) -> str:
+    """The algorithm ``cfg`` runs, in one line named from the math: the gradient's
+    estimator (Psi), the update, and the discount (``task``'s when ``cfg`` leaves it
+    unset and a task is given). For example "REINFORCE: cost-to-go minus an MLP
+    baseline (standardized), Adam (lr 0.003); discount 0.99 from each step".
+
+    REINFORCE names the unbiased estimators (GAE lambda = 1) with Adam or SGD steps
+    (`is_plain_reinforce`); natural-gradient steps and GAE(lambda < 1) advantages,
+    biased unless the baseline is the exact value, are named as such.
+    """
+    lam = cfg.gae_lambda
+    notes = ["standardized"] if cfg.estimator == "advantage" and cfg.normalize_advantages else []
+    baseline = _BASELINE_NAMES.get(cfg.baseline)
+    if cfg.estimator == "total":
+        psi = "total cost"
+        notes.insert(0, "form 1")
+    elif cfg.estimator == "cost-to-go" or (baseline is None and lam == 1.0):
+        psi = "cost-to-go"
+        notes.insert(0, "form 2")
+    elif lam == 1.0:
+        psi = f"cost-to-go minus {baseline} baseline"
+    else:
+        psi = (f"GAE({lam:g}) advantages from {baseline} baseline" if baseline
+               else f"GAE({lam:g}) advantages with b = 0")
+        notes.append("biased: lambda < 1")
+    if notes:
+        psi += f" ({'; '.join(notes)})"
+    step = [f"KL step {cfg.npg_delta:g}"] if cfg.optimizer == "npg" else [f"lr {cfg.lr:g}"]
+    if cfg.log_std_lr:
+        step.append(f"log-std lr {cfg.log_std_lr:g}")
+    if cfg.lr_schedule != "constant":
+        step.append(f"{cfg.lr_schedule} decay to 0")
+    if cfg.max_grad_norm:
+        step.append(f"gradient norm clipped at {cfg.max_grad_norm:g}")
+    update = (f"{_UPDATE_NAMES.get(cfg.optimizer, 'natural gradient')} ({', '.join(step)})")
+    discount = cfg.discount if cfg.discount is not None or task is None else task.discount
+    frame = ("from each step" if cfg.discount_from == "step"
+             else "from the start (the discounted objective's gradient)")
+    gamma = ("the task's discount " + frame if discount is None
+             else "undiscounted" if discount == 1.0 else f"discount {discount:g} {frame}")
+    if lam < 1.0:
+        return f"policy gradient with {psi}, {update}; {gamma}"
+    name = "REINFORCE" if cfg.optimizer != "npg" else "natural-gradient REINFORCE"
+    return f"{name}: {psi}, {update}; {gamma}"
+
+
 RUN_CONFIG_HEADER = "# mjrl training configuration"
 
 
@@ -397,7 +455,7 @@ def to_toml(cfg: TrainConfig) -> str:
     under its help as a comment. TOML has no null: an option that is None (the
     task's value) is left out, with a comment saying so.
     """
-    lines = [RUN_CONFIG_HEADER, "[train]"]
+    lines = [RUN_CONFIG_HEADER, f"# algorithm: {describe_algorithm(cfg)}", "[train]"]
     for section, title in SECTIONS.items():
         lines += ["", f"# --- {title} ---"]
         for f in fields(cfg):

@@ -2,7 +2,7 @@
 
 `build(config)` makes a `Learner` (task, policy, baseline, observation
 normalizer, update rule and generators) from a `TrainConfig`;
-`iteration_step` runs one REINFORCE iteration on it: sample, estimate Psi,
+`iteration_step` runs one policy-gradient iteration on it: sample, estimate Psi,
 update the policy, fit the baseline. `evaluate` runs the deterministic policy.
 `load_learner` rebuilds a learner from a checkpoint. The training loop around
 them (checkpoints, signals, callbacks) is `mjrl.train`.
@@ -169,7 +169,7 @@ def load_learner(path: str | Path) -> Learner:
 
 
 def iteration_step(learner: Learner, sampler, env_steps: int = 0) -> dict:
-    """One REINFORCE iteration; returns its metrics.
+    """One policy-gradient iteration (`describe_algorithm` names which); returns its metrics.
 
     ``sampler`` is a `mjrl.samplers` sampler (local or Ray); episode e of this
     iteration is seeded by (seed, iteration, e), whichever backend samples it.

@@ -281,7 +281,9 @@ class Trainer:
 
 def train(config: TrainConfig, run_dir: str | Path | None = None, *, overwrite: bool = False,
           progress: bool = True, callbacks: Sequence[Callback] = ()) -> TrainResult:
-    """Train a Gaussian policy with REINFORCE (by default with a learned MLP baseline).
+    """Train a Gaussian policy by the policy gradient ``config`` chooses (the built-in
+    defaults: REINFORCE, cost-to-go minus a learned MLP baseline, Adam; a task's tuned
+    defaults may use GAE or the natural gradient: `mjrl.config.describe_algorithm`).
 
     Writes ``config.toml``, ``metrics.jsonl``, ``checkpoint.pt`` and
     ``episodes.rrd`` into ``run_dir`` (default ``runs/<task>-<timestamp>``).

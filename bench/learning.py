@@ -104,18 +104,60 @@ def _same_run(saved: dict, want: dict) -> bool:
     return {**added, **saved} == want
 
 
+def defaults_file(task: str, defaults: str | None) -> str:
+    """Where a task's defaults come from, as the table names it."""
+    if defaults is None:
+        return f"tasks/{task}.toml"
+    return "the built-in TrainConfig defaults" if defaults == "none" else f"{defaults}/{task}.toml"
+
+
+def task_config(task: str, defaults: str | None, **overrides):
+    """``task``'s TrainConfig before ``--set``: its tuned defaults (``tasks/<task>.toml``,
+    ``defaults`` None), the built-in defaults alone (``"none"``), or the keys of
+    ``<defaults>/<task>.toml``, which must exist."""
+    from mjrl.config import ConfigError, TrainConfig, for_task, read_toml
+
+    if defaults is None:
+        return for_task(task, **overrides)
+    cfg = TrainConfig(task=task)
+    if defaults != "none":
+        path = Path(defaults) / f"{task}.toml"
+        if not path.is_file():
+            raise ConfigError(f"--defaults {defaults}: there is no {path} for task {task}; "
+                              "write one, or leave the task out")
+        data = read_toml(path)
+        if "task" in data:
+            raise ConfigError(f"{path}: a task's defaults must not set 'task'; remove it")
+        cfg = cfg.with_overrides(data, origin=str(path))
+    return cfg.with_overrides(overrides, origin="overrides")
+
+
 def run_config(task: str, env_steps: int, seed: int, args, record: bool):
-    """The TrainConfig of one run: the task's tuned defaults, ``--set``, the budget."""
-    from mjrl.config import ConfigError, fit_task_defaults, for_task, npg_ignores_lr
+    """The TrainConfig of one run: the task's defaults (`task_config`), ``--set``, the
+    budget. With ``--plain-reinforce``, a run that is not REINFORCE itself (GAE lambda
+    < 1, or the natural gradient) is refused."""
+    from mjrl.config import (
+        ConfigError,
+        describe_algorithm,
+        fit_task_defaults,
+        is_plain_reinforce,
+        npg_ignores_lr,
+    )
 
     overrides = dict(kv.split("=", 1) for kv in args.set)
-    cfg = for_task(task, seed=seed, eval_episodes=args.eval_episodes,
-                   record_episodes=1 if record else 0, threads=args.threads)
+    cfg = task_config(task, args.defaults, seed=seed, eval_episodes=args.eval_episodes,
+                      record_episodes=1 if record else 0, threads=args.threads)
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="--set"), overrides)
     source = npg_ignores_lr(cfg, overrides, [(overrides, "--set")])
     if source:
+        source = source if source == "--set" else defaults_file(task, args.defaults)
         raise ConfigError(f"--set lr has no effect on {task}, whose optimizer is npg (from "
                           f"{source}); set npg_delta, or optimizer=adam to use lr")
+    if args.plain_reinforce and not is_plain_reinforce(cfg.validate()):
+        raise ConfigError(f"--plain-reinforce: {task} would train with "
+                          f"{describe_algorithm(cfg)} (from "
+                          f"{defaults_file(task, args.defaults)} and --set); REINFORCE needs "
+                          "gae_lambda = 1 and optimizer adam or sgd")
     # The budget is in env steps (max_env_steps); episodes that terminate early
     # take fewer steps per iteration, so the iteration count is only a bound
     # (every episode takes at least one step).
@@ -212,7 +254,7 @@ def final_scores(rs: list[dict]) -> list[float]:
     return [r["curve"][-1]["score_mean"] for r in rs]
 
 
-def table(runs: dict[str, list[dict]], command: str) -> str:
+def table(runs: dict[str, list[dict]], command: str, defaults: str | None = None) -> str:
     """The results: one table for the benchmark mirrors (scores, higher is better) and
     one for the cost-only tasks (the deterministic policy's episode cost, lower is
     better), each with the IQM over seeds, its 95% stratified-bootstrap interval, the
@@ -222,10 +264,13 @@ def table(runs: dict[str, list[dict]], command: str) -> str:
     mirrors = {t: rs for t, rs in runs.items() if None not in final_scores(rs)}
     costs = {t: rs for t, rs in runs.items() if t not in mirrors}
     seeds = sorted({r["seed"] for rs in runs.values() for r in rs})
+    source = ("its tuned defaults (`tasks/<task>.toml`)" if defaults is None
+              else "the built-in `TrainConfig` defaults" if defaults == "none"
+              else f"its defaults in `{defaults}/<task>.toml`")
     lines = [
         "# Learning results", "",
         f"Reproduce with (from the repository root): `{command}`", "",
-        f"Each task trains with its tuned defaults (`tasks/<task>.toml`) for its env-step "
+        f"Each task trains with {source} for its env-step "
         f"budget, once per seed ({len(seeds)} seeds: {', '.join(map(str, seeds))}). A run's "
         "result is its deterministic policy's (mean action) mean over the evaluation "
         "episodes (fixed initial states). Over seeds: IQM = interquartile mean (the mean of "
@@ -267,13 +312,38 @@ def table(runs: dict[str, list[dict]], command: str) -> str:
                 f"| {iqm(frac):.3f} ({np.nanmax(frac):.3f}) "
                 f"| {', '.join(_num(v) for v in final)} |")
         lines.append("")
+    lines += ["## The algorithm of each task", "",
+              "What each task's runs train with (`mjrl.config.describe_algorithm`; Psi is "
+              "the weight of the action score, docs/estimators.md):", "",
+              "| task | algorithm |", "|---|---|"]
+    lines += [f"| {task} | {algorithm(rs)} |" for task, rs in runs.items()]
+    lines.append("")
     made = sorted({_software_text(r.get("software")) for rs in runs.values() for r in rs})
+    where = ("`tasks/<task>.toml`" if defaults is None else "the built-in `TrainConfig`"
+             if defaults == "none" else f"`{defaults}/<task>.toml`")
     lines += ["Curves: `learning-<task>.png` (median over seeds, the interquartile band, and "
               "each seed); over tasks: `learning-aggregate.png`; raw points: "
-              "`learning.json`. The tuned defaults are in `tasks/<task>.toml`.",
+              f"`learning.json`. The defaults are in {where}.",
               f"Made with {'; '.join(made)} (a seed reproduces bit for bit only with the "
               "same).", ""]
     return "\n".join(lines)
+
+
+def algorithm(rs: list[dict]) -> str:
+    """`describe_algorithm` of a task's runs (its seeds differ only in the seed), with
+    the task's discount when the config leaves it unset."""
+    from mjrl import registry
+    from mjrl.config import TrainConfig, describe_algorithm
+
+    if "config" not in rs[0]:
+        return "not recorded"
+    cfg = TrainConfig().with_overrides({k: v for k, v in rs[0]["config"].items()
+                                        if k in TrainConfig.__dataclass_fields__})
+    task = None
+    if cfg.discount is None:
+        task = registry.make(cfg.task, task_file=cfg.task_file or None,
+                             options=cfg.task_options)
+    return describe_algorithm(cfg, task)
 
 
 def _steps(rs: list[dict]) -> str:
@@ -426,6 +496,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--curve-points", type=int, default=10,
                    help="evaluations per run after the initial one (default: 10)")
     p.add_argument("--threads", type=int, default=0, help="simulator threads; 0 = all cores")
+    p.add_argument("--defaults", metavar="DIR", default=None,
+                   help="read each task's defaults from DIR/<task>.toml (which must exist) "
+                   "instead of its tuned defaults tasks/<task>.toml; 'none' = the built-in "
+                   "TrainConfig defaults only (e.g. --defaults bench/reinforce)")
+    p.add_argument("--plain-reinforce", action="store_true",
+                   help="refuse, before anything runs, a task whose runs would not be "
+                   "REINFORCE itself: gae_lambda must be 1 and the optimizer adam or sgd")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--resume", action="store_true",
@@ -510,7 +587,7 @@ def main(argv: list[str] | None = None) -> dict:
         if args.screenshots:
             _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
         done = len(runs) == len(tasks)  # the table is rewritten after each task
-        text = table(runs, command)
+        text = table(runs, command, args.defaults)
         if reused:
             text += (f"{reused} of {len(tasks) * len(seeds)} runs were carried over from an "
                      "earlier invocation (`--resume`: each is a run this command trains "

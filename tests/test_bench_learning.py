@@ -180,6 +180,12 @@ def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, ca
     (["--tasks", "point-mass-reach,half-cheetah", "--set", "lr=0.01"],
      "--set lr has no effect on half-cheetah, whose optimizer is npg (from "
      "tasks/half-cheetah.toml)"),
+    # --plain-reinforce refuses GAE(0.95) (point-mass-reach's tuned defaults) and npg
+    (["--plain-reinforce"], "--plain-reinforce: point-mass-reach would train with policy "
+     "gradient with GAE(0.95)"),
+    (["--plain-reinforce", "--set", "gae_lambda=1", "--set", "optimizer=npg"],
+     "would train with natural-gradient REINFORCE"),
+    (["--defaults", "nowhere"], "--defaults nowhere: there is no nowhere/point-mass-reach.toml"),
     (["--seeds", "x"], "learning: --seeds 'x' is invalid"),
     (["--seeds", "3-x"], "learning: --seeds '3-x' is invalid"),
 ])
@@ -222,3 +228,29 @@ def test_a_saved_run_with_the_former_sentinels_is_the_same_run_unset():
     assert learning._same_run(saved, want)
     assert not learning._same_run({**saved, "discount": 0.9}, want)
     assert not learning._same_run(saved, {**want, "horizon": 20})
+
+
+def test_defaults_dir_replaces_the_tuned_defaults_and_the_table_names_the_algorithm(
+        tmp_path, monkeypatch):
+    """--defaults DIR reads DIR/<task>.toml on top of the built-in defaults (not
+    tasks/<task>.toml); --plain-reinforce accepts it; the table names each algorithm."""
+    folder = tmp_path / "reinforce"
+    folder.mkdir()
+    (folder / "point-mass-reach.toml").write_text("[train]\nlr = 0.02\ndiscount = 0.9\n")
+    monkeypatch.chdir(tmp_path)
+    args = learning.build_parser().parse_args(
+        ["--defaults", str(folder), "--plain-reinforce", "--eval-episodes", "2"])
+    cfg = learning.run_config("point-mass-reach", 1000, 3, args, record=False)
+    # the tuned defaults set batch 32 and GAE(0.95); the folder's file does not
+    assert (cfg.lr, cfg.discount, cfg.seed, cfg.gae_lambda, cfg.batch_episodes) == (
+        0.02, 0.9, 3, 1.0, 64)
+    none = learning.build_parser().parse_args(["--defaults", "none"])
+    assert learning.run_config("point-mass-reach", 1000, 0, none, record=False).lr == 0.003
+    run = {"seed": 0, "env_steps": 1000, "train_seconds": 1.0, "benchmark": "-",
+           "config": cfg.__dict__,
+           "curve": [{"env_steps": 0, "cost_mean": 2.0, "score_mean": None},
+                     {"env_steps": 1000, "cost_mean": 1.0, "score_mean": None}]}
+    text = learning.table({"point-mass-reach": [run]}, "cmd", str(folder))
+    assert f"its defaults in `{folder}/<task>.toml`" in text
+    assert ("| point-mass-reach | REINFORCE: cost-to-go minus an MLP baseline (standardized), "
+            "Adam (lr 0.02); discount 0.9 from each step |") in text

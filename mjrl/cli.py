@@ -1,4 +1,4 @@
-"""The ``mjrl`` command: train, eval, record, replay, tasks, bench.
+"""The ``mjrl`` command: train, eval, record, export, plot, replay, tasks, bench.
 
 User mistakes print one line ``mjrl: error: ...`` and exit with status 2.
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import sys
+import warnings
 from dataclasses import fields
 from pathlib import Path
 
@@ -23,7 +24,14 @@ from mjrl.config import (
     npg_ignores_lr,
     read_toml,
 )
-from mjrl.errors import ConfigError, MjrlError, TrainingInterrupted, user_error_exit
+from mjrl.errors import (
+    ConfigError,
+    ExportError,
+    MjrlError,
+    RecordingError,
+    TrainingInterrupted,
+    user_error_exit,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -115,6 +123,35 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output .rrd (default: <task>-iter<iteration>.rrd)")
     r.add_argument("--seed", type=int, default=12345, help="seed of the initial states")
 
+    x = sub.add_parser("export", help="write a trained policy as an ONNX or TorchScript file",
+                       description="Write a trained run's deterministic policy as a file that "
+                       "maps raw observations (float64) to the mean action (float32), the "
+                       "observation normalizer included; a time-varying policy also takes the "
+                       "step, a recurrent one its memory (in and out). The file is checked "
+                       "against the policy over an episode. ONNX needs the export extra: "
+                       "pip install 'mjrl[export]'.")
+    x.add_argument("run", help="run directory (or checkpoint.pt)")
+    x.add_argument("--format", dest="fmt", choices=("onnx", "torchscript"), default="onnx",
+                   help="file format (default: onnx)")
+    x.add_argument("--out", help="output file (default: RUN/policy.onnx or "
+                   "RUN/policy.torchscript.pt)")
+
+    pl = sub.add_parser("plot", help="draw the learning curves of runs in one figure",
+                        description="Draw the learning curves of several runs in one PNG: "
+                        "from each run's metrics.jsonl, the mean over the iteration's "
+                        "sampled episodes (training batch, stochastic policy) of the "
+                        "benchmark score (mirrors) or the episode cost, against env steps. "
+                        "Runs whose configs differ only in the seed (or in how they ran: "
+                        "threads, recording, iterations) are one group, drawn as each seed, "
+                        "the median and the interquartile band. Needs matplotlib.")
+    pl.add_argument("runs", nargs="+", metavar="RUN",
+                    help="run directories, or folders of run directories")
+    pl.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
+    pl.add_argument("--metric", choices=("auto", "score", "cost"), default="auto",
+                    help="score (mirrors), cost, or auto: the score when every run has "
+                    "one (default: auto)")
+    pl.add_argument("--title", help="figure title (default: the tasks)")
+
     p_replay = sub.add_parser("replay", help="open a .rrd recording, or render it headless",
                               description="Open a recording in the rerun viewer (needs a "
                               "display), or with --screenshot render one frame headless "
@@ -161,8 +198,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         overrides["task"] = args.task_name
     if getattr(args, "task_option", None):
         overrides["task_options"] = args.task_option
-    task = str(overrides.get("task") or data.get("task") or TrainConfig().task)
-    cfg = for_task(task)
+    task_file = overrides.get("task_file") or data.get("task_file") or ""
+    task = overrides.get("task") or data.get("task")
+    if task_file and not task:  # the file's only task, whose tuned defaults apply
+        task = overrides["task"] = _only_task(task_file)
+    task = str(task or TrainConfig().task)
+    cfg = for_task(task, **({"task_file": task_file} if task_file else {}))
     if args.config:
         cfg = cfg.with_overrides(data, origin=str(args.config))
     cfg = fit_task_defaults(cfg.with_overrides(overrides, origin="command line"),
@@ -174,8 +215,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                           "--optimizer adam to use --lr")
     if cfg.task_file:  # recorded absolute, so `mjrl eval` finds it from anywhere
         cfg = cfg.with_overrides({"task_file": str(Path(cfg.task_file).expanduser().resolve())})
-        if args.task_file and not args.task_name and args.task is None and not args.config:
-            cfg = cfg.with_overrides({"task": _only_task(cfg.task_file)})
     return cfg.validate()
 
 
@@ -247,7 +286,12 @@ def cmd_train(args) -> int:
           f"last iteration {last['cost_mean']:.3f} ({last['env_steps']:,} env steps, "
           f"{last['wall_seconds']:.0f} s)")
     print(f"deterministic policy over {cfg.eval_episodes} episodes: "
-          f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}")
+          f"{result.eval_cost_mean:.3f} +- {result.eval_cost_std:.3f}"
+          + (f" ({result.eval_diverged} diverged)" if result.eval_diverged else ""))
+    diverged = sum(int(m["diverged"]) for m in result.metrics)
+    skipped = sum(bool(m["skipped_update"]) for m in result.metrics)
+    print(f"diverged episodes: {diverged} of {len(result.metrics) * cfg.batch_episodes}; "
+          f"skipped updates: {skipped} of {len(result.metrics)} iterations")
     if "score_mean" in last:
         print(f"{result.learner.task.benchmark} score (mean episode return): "
               f"last iteration {last['score_mean']:.3f}")
@@ -261,6 +305,7 @@ def cmd_eval(args) -> int:
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    _check_seed(args.seed)
     learner = load_learner(args.run)
     log = path_of(args.run).parent / MUJOCO_LOG  # beside the run's training log
     with mujoco_log(log):
@@ -291,6 +336,9 @@ def cmd_record(args) -> int:
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is invalid: it must be at least 1")
+    _check_seed(args.seed)
+    if args.out:
+        _check_out(Path(args.out))
     source = Path(args.source)
     metrics = []
     if source.exists():
@@ -302,15 +350,91 @@ def cmd_record(args) -> int:
         registry.make(args.source)  # an unknown name: the registry's message lists the tasks
         learner = build(TrainConfig(task=args.source))
     out = Path(args.out or f"{learner.task.name}-iter{learner.iteration}.rrd")
+    if not args.out:
+        _check_out(out)
     recording = Recording(out, learner.task)
     traj = evaluate(learner, args.episodes, seed=args.seed)
     recording.add_trajectories(traj, learner.iteration)
     recording.metrics = [m for m in metrics if m.get("iteration", 0) <= learner.iteration]
-    recording.write()
+    try:
+        recording.write()
+    except OSError as exc:
+        raise RecordingError(f"could not write {out}: {exc.strerror or exc}; free disk space "
+                             "or choose another --out") from None
     cost = traj.episode_cost
     print(f"recorded {args.episodes} episodes of {learner.task.name} (iteration "
           f"{learner.iteration}, episode cost {float(cost.mean()):.3f} +- "
           f"{float(cost.std(unbiased=False)):.3f}) into {out} ({out.stat().st_size:,} bytes)")
+    return 0
+
+
+PATH_ARGUMENTS = {"config": "--config", "out": "--out", "resume": "--resume",
+                  "task_file": "--task-file", "run": "RUN", "source": "RUN_OR_TASK",
+                  "file": "FILE", "screenshot": "--screenshot"}
+
+
+def _check_paths(args) -> None:
+    """A file name with a NUL character cannot name any file (the OS refuses it)."""
+    for attr, name in PATH_ARGUMENTS.items():
+        value = getattr(args, attr, None)
+        if isinstance(value, str) and "\x00" in value:
+            raise ConfigError(f"{name} {value!r} is not a file name: it contains a NUL "
+                              "character")
+
+
+def _check_seed(seed: int) -> None:
+    if not 0 <= seed < 2**64:
+        raise ConfigError(f"--seed {seed} is invalid: it must be an integer in [0, 2**64)")
+
+
+def _check_out(out: Path) -> None:
+    """``--out`` names a file that can be written: not a directory, its directory
+    existing (or made now) and writable. Checked before any episode is run."""
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a directory; give a file name, like "
+                          f"{out / 'episodes.rrd'}")
+    blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise ConfigError(f"--out {out} cannot be written ({blocking} is a file, not a "
+                          "directory); choose another --out")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = out.with_name(f".{out.name}.write-test")
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {out} cannot be written ({exc.strerror or exc}); choose "
+                          "another --out") from None
+
+
+def cmd_export(args) -> int:
+    from mjrl.checkpoint import path_of
+    from mjrl.deploy import load_policy
+    from mjrl.export import FORMATS, check_file, deterministic_module, export
+
+    policy = load_policy(args.run)
+    out = Path(args.out or path_of(args.run).parent / f"policy{FORMATS[args.fmt]}")
+    export(policy, out, args.fmt)
+    largest = check_file(out, policy)
+    if not largest <= 1e-5:
+        raise ExportError(f"{out} disagrees with the policy by {largest:.3g} (more than 1e-5); "
+                          "please report it, with the run")
+    module = deterministic_module(policy)
+    print(f"exported {policy.task} ({policy.config.policy} policy, iteration "
+          f"{policy.iteration}) to {out} ({out.stat().st_size:,} bytes): "
+          f"{', '.join(module.inputs)} -> {', '.join(module.outputs)}; checked against the "
+          f"policy's actions over an episode: largest difference {largest:.1e} (relative "
+          "above 1)")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from mjrl.viz.plots import find_runs, runs_figure
+
+    runs = find_runs(args.runs)
+    groups, metric = runs_figure(runs, args.out, args.metric, args.title)
+    print(f"{metric} curves of {len(runs)} runs in {len(groups)} group(s) into {args.out}: "
+          + "; ".join(f"{label} ({len(members)})" for label, members in groups.items()))
     return 0
 
 
@@ -378,14 +502,25 @@ def cmd_bench(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # A layer with zero inputs (a task that observes nothing) has no weights to draw:
+    # torch says so each time one is built, which tells the user nothing.
+    warnings.filterwarnings("ignore", message="Initializing zero-element tensors is a no-op",
+                            category=UserWarning)
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"train": cmd_train, "eval": cmd_eval, "record": cmd_record,
-                "replay": cmd_replay, "tasks": cmd_tasks, "bench": cmd_bench}
+                "export": cmd_export, "plot": cmd_plot, "replay": cmd_replay,
+                "tasks": cmd_tasks,
+                "bench": cmd_bench}
     if args.command is None:
         args = parser.parse_args(["train", *(argv or [])])
+
+    def command(_):
+        _check_paths(args)
+        return commands[args.command](args)
+
     try:  # a MjrlError (or a benchmark's SystemExit message) is one line, status 2
-        return user_error_exit("mjrl", lambda _: commands[args.command](args))
+        return user_error_exit("mjrl", command)
     except TrainingInterrupted as exc:
         print(f"mjrl: {exc.message}", file=sys.stderr)
         return exc.exit_code

@@ -24,7 +24,7 @@ from mjrl.errors import ConfigError
 from mjrl.estimators import DISCOUNT_FROM, ESTIMATORS
 from mjrl.policies import ACTIVATIONS, POLICIES
 from mjrl.reinforce import OPTIMIZERS, SCHEDULES
-from mjrl.samplers import BACKENDS
+from mjrl.samplers import BACKENDS, SAMPLING
 
 # Sections of TrainConfig's fields, in the order --help and config.toml show them.
 SECTIONS = {
@@ -49,6 +49,12 @@ def _f(section: str, default, help: str, **kw):
     return field(default=default, metadata=metadata)
 
 
+# Options added after runs were first written, with the value that gives the
+# algorithm those runs were trained with: a resumed old run (its checkpoint and its
+# config.toml) samples and steps as it did.
+BEFORE_OPTIONS = {"sampling": "episodes", "npg_fisher_fraction": 1.0}
+
+
 @dataclass
 class TrainConfig:
     """Everything a training run depends on. Saved as ``config.toml`` in the run.
@@ -71,7 +77,13 @@ class TrainConfig:
                             "(the iteration that reaches it completes); 0 = no step budget. "
                             "With a budget, lr_schedule runs over the steps, not the "
                             "iterations")
-    batch_episodes: int = _f("sampling", 64, "episodes N sampled per iteration")
+    batch_episodes: int = _f("sampling", 64, "episodes N sampled per iteration; with "
+                             "sampling slots, the slots S, each running H steps")
+    sampling: str = _f("sampling", "auto", "episodes (N whole episodes of up to H steps), "
+                       "slots (S = batch_episodes slots run H steps each, an ended episode "
+                       "replaced at once by a fresh one: S x H env steps per iteration), or "
+                       "auto (slots for tasks that terminate, where the policy and simulator "
+                       "allow, else episodes)", choices=SAMPLING)
     horizon: int | None = _f("task", None, "control steps H per episode; unset (or 'task') = "
                              "the task's horizon", type=int)
     discount: float | None = _f("task", None, "discount gamma in [0, 1]; unset (or 'task') = "
@@ -90,6 +102,9 @@ class TrainConfig:
                            "F x = g")
     npg_damping: float = _f("optimizer", 1e-4, "npg: damping lambda added to the Fisher, "
                             "(F + lambda I) x = g")
+    npg_fisher_fraction: float = _f("optimizer", 0.2, "npg: share of the batch's steps the "
+                                    "Fisher-vector products use, drawn at random each "
+                                    "iteration (at least 4096 steps, or all); 1 = every step")
     policy: str = _f("policy", "mlp", "policy class: mlp, linear, time-varying, open-loop, gru "
                      "or lstm", choices=POLICIES)
     hidden: list = _f("policy", [64, 64], "policy hidden layer sizes (mlp, time-varying)",
@@ -202,6 +217,8 @@ class TrainConfig:
         need(self.npg_delta > 0, "npg_delta", "the KL step size must be positive")
         need(self.npg_cg_iters >= 1, "npg_cg_iters", "it must be at least 1")
         need(self.npg_damping >= 0, "npg_damping", "it must be 0 or more")
+        need(0.0 < self.npg_fisher_fraction <= 1.0, "npg_fisher_fraction",
+             "it must lie in (0, 1] (1 = every step)")
         need(not (self.optimizer == "npg" and self.max_grad_norm > 0), "max_grad_norm",
              "npg bounds its step by npg_delta; set max_grad_norm = 0 with --optimizer npg")
         need(self.threads >= 0, "threads", "it must be 0 (all cores) or positive")
@@ -217,6 +234,8 @@ class TrainConfig:
         need(self.seed >= 0, "seed", "it must be 0 or more")
         need(self.task.isprintable() and self.task.strip() == self.task != "", "task",
              "give a task name as `mjrl tasks` lists it")
+        need("\x00" not in self.task_file, "task_file",
+             "a file name cannot contain a NUL character")
         for f in fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -320,46 +339,96 @@ def read_toml(path: str | Path | Traversable) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {path} cannot be read: {exc}") from None
     if isinstance(data.get("train"), dict):
+        outside = [k for k in data if k != "train"]
+        if outside:
+            key = outside[0]
+            what = f"table [{key}]" if isinstance(data[key], dict) else f"key {key!r}"
+            raise ConfigError(
+                f"config file {path}: {what} is outside the [train] table, where every "
+                "option goes; move it under [train] (or remove it)")
         data = data["train"]
     return data
 
 
 def task_defaults_dir() -> Traversable:
-    """Where the per-task tuned defaults ship: ``<task>.toml`` files, package data of
-    `mjrl.tasks` (the checkout's ``tasks/`` folder; see docs/results/)."""
+    """Where the built-in tasks' tuned defaults ship: ``<task>.toml`` files, package
+    data of `mjrl.tasks` (the checkout's ``tasks/`` folder; see docs/results/)."""
     return importlib.resources.files("mjrl.tasks")
 
 
-def task_defaults_path(task: str) -> Traversable | None:
-    """The tuned-defaults file of ``task`` (``tasks/<task>.toml``), or None if it has none."""
+def task_defaults_path(task: str, task_file: str | None = None) -> Traversable | None:
+    """The tuned-defaults file of ``task``, or None if it has none: ``<task>.toml`` in
+    `task_defaults_dir` (the built-in tasks'), else, for a plugin's or a task file's
+    task, beside the module that defines its class (package data, or the file's
+    folder)."""
+    from mjrl import registry
+
     if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", task or ""):
         return None  # not a file name (a mistyped task fails later, naming the tasks)
-    path = task_defaults_dir().joinpath(f"{task}.toml")
-    try:
-        return path if path.is_file() else None
-    except (OSError, ValueError):
-        return None
+    folders = [task_defaults_dir]
+    cls = _task_class(task, task_file)
+    if cls is not None and registry.source_of(task) != registry.BUILTIN:
+        from mjrl.model import model_dir
+
+        folders.append(lambda: model_dir(cls))
+    for folder in folders:
+        try:
+            path = folder().joinpath(f"{task}.toml")
+            if path.is_file():
+                return path
+        except (OSError, ValueError, ModuleNotFoundError):
+            continue
+    return None
 
 
-def task_defaults(task: str) -> dict:
-    """The keys ``task``'s tuned-defaults file sets ({} when it has none)."""
-    path = task_defaults_path(task)
-    if path is None:
-        return {}
-    data = read_toml(path)
-    if "task" in data:
-        raise ConfigError(f"{path}: a task's tuned defaults must not set 'task'; remove it")
-    return data
+def _task_class(task: str, task_file: str | None):
+    from mjrl import registry
+
+    return registry.task_class(task, task_file or None)
+
+
+def task_default_layers(task: str, task_file: str | None = None) -> list[tuple[dict, str]]:
+    """The tuned defaults of ``task``, lowest precedence first, each with where it comes
+    from: the task class's ``defaults`` attribute (a dict; a plugin's way to ship
+    defaults in code), then its ``<task>.toml`` file (`task_defaults_path`)."""
+    layers = []
+    cls = _task_class(task, task_file)
+    attr = getattr(cls, "defaults", None) if cls is not None else None
+    if attr:
+        origin = f"{cls.__module__}:{cls.__qualname__}.defaults"
+        if not isinstance(attr, dict):
+            raise ConfigError(f"{origin} must be a dict of TrainConfig options, not "
+                              f"{type(attr).__name__}")
+        layers.append((dict(attr), origin))
+    path = task_defaults_path(task, task_file)
+    if path is not None:
+        layers.append((read_toml(path), str(path)))
+    for values, origin in layers:
+        if "task" in values:
+            raise ConfigError(f"{origin}: a task's tuned defaults must not set 'task'; "
+                              "remove it")
+    return layers
+
+
+def task_defaults(task: str, task_file: str | None = None) -> dict:
+    """The keys ``task``'s tuned defaults set ({} when it has none), merged."""
+    out = {}
+    for values, _ in task_default_layers(task, task_file):
+        out.update(values)
+    return out
 
 
 def for_task(task: str, **overrides: Any) -> TrainConfig:
     """``TrainConfig`` for ``task`` with its tuned defaults applied, then ``overrides``.
 
-    Precedence: the dataclass defaults < ``tasks/<task>.toml`` < ``overrides``.
+    Precedence: the dataclass defaults < the task's tuned defaults (its class's
+    ``defaults``, then ``<task>.toml``: `task_default_layers`) < ``overrides``; a
+    ``task_file`` among the overrides is where the task is found.
     (``TrainConfig(task=...)`` alone does not read the tuned defaults.)
     """
-    path = task_defaults_path(task)
-    cfg = TrainConfig(task=task).with_overrides(task_defaults(task), origin=str(path))
+    cfg = TrainConfig(task=task)
+    for values, origin in task_default_layers(task, overrides.get("task_file")):
+        cfg = cfg.with_overrides(values, origin=origin)
     return fit_task_defaults(cfg.with_overrides(overrides, origin="overrides"), overrides)
 
 
@@ -383,8 +452,11 @@ def npg_ignores_lr(cfg: TrainConfig, given: dict, origins: list[tuple[dict, str]
     """
     if "lr" not in given or cfg.optimizer != "npg":
         return None
-    return next((name for keys, name in origins if "optimizer" in keys),
-                f"tasks/{cfg.task}.toml")
+    builtin = str(task_defaults_dir().joinpath(f"{cfg.task}.toml"))
+    layers = [(keys, f"tasks/{cfg.task}.toml" if name == builtin else name)
+              for keys, name in task_default_layers(cfg.task, cfg.task_file or None)]
+    return next((name for keys, name in [*origins, *reversed(layers)] if "optimizer" in keys),
+                f"the tuned defaults of {cfg.task}")
 
 
 # The baselines' names in a sentence ("cost-to-go minus an MLP baseline").

@@ -44,6 +44,10 @@ class TrainingError(MjrlError):
     """Training cannot go on (for example, repeated non-finite gradients)."""
 
 
+class ExportError(MjrlError):
+    """A policy that cannot be exported to a file, or an exporter that is not installed."""
+
+
 class RecordingError(MjrlError):
     """A recording (.rrd) that is missing or unreadable, or a replay that cannot render."""
 
@@ -64,6 +68,18 @@ def user_error_exit(prog: str, main, argv=None) -> int:
         message = exc.code
     print(" ".join(message.split()), file=sys.stderr)
     return 2
+
+
+def interrupted_while_importing() -> None:
+    """In the ``mjrl`` command, a Ctrl-C while its modules are still importing ends it
+    with one line and status 130 (a traceback through torch's imports says nothing);
+    anywhere else (``import mjrl`` in a program) this returns and the caller re-raises."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    command = (argv0.replace("\\", "/").rsplit("/", 1)[-1] in ("mjrl", "mjrl.exe")
+               or list(getattr(sys, "orig_argv", [])[1:3]) == ["-m", "mjrl.cli"])
+    if command:
+        print("mjrl: interrupted", file=sys.stderr)
+        raise SystemExit(130)
 
 
 class TrainingInterrupted(KeyboardInterrupt):

@@ -4,7 +4,9 @@
 names it (`xml_owner`, `model_dir`: package resources through
 `importlib.resources`). `State` holds N episodes' simulator states at one
 control step; `forward_states` builds one from positions and velocities with
-exact sensors, for resets; `sensor_slices` maps sensor names to their slices.
+exact sensors, for resets; `sensor_slices` maps sensor names to their slices;
+`coordinate_names`, `actuator_names` and `body_names` name a model's entries
+(for a task's observation and action names).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import importlib.resources
 import inspect
 import sys
+import threading
 from dataclasses import dataclass, field
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -126,6 +129,42 @@ def _from_xml_path(path: Path) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(path))
 
 
+_FREE_QPOS = (".x", ".y", ".z", ".qw", ".qx", ".qy", ".qz")
+_FREE_QVEL = (".vx", ".vy", ".vz", ".wx", ".wy", ".wz")
+_BALL_QPOS, _BALL_QVEL = (".qw", ".qx", ".qy", ".qz"), (".wx", ".wy", ".wz")
+
+
+def coordinate_names(model: mujoco.MjModel) -> tuple[list[str], list[str]]:
+    """Names of the entries of qpos ``[nq]`` and qvel ``[nv]``, from the joints: a hinge
+    or slide joint's name; ``<joint>.x, .y, .z, .qw, .qx, .qy, .qz`` (position) and
+    ``<joint>.vx, ..., .wz`` (velocity) for a free joint; ``<joint>.qw, ...`` and
+    ``<joint>.wx, ...`` for a ball joint. An unnamed joint is ``joint<j>``."""
+    qpos, qvel = [""] * model.nq, [""] * model.nv
+    for j in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        kind = int(model.jnt_type[j])
+        pos = {0: _FREE_QPOS, 1: _BALL_QPOS}.get(kind, ("",))
+        vel = {0: _FREE_QVEL, 1: _BALL_QVEL}.get(kind, ("",))
+        qa, va = int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+        for k, suffix in enumerate(pos):
+            qpos[qa + k] = name + suffix
+        for k, suffix in enumerate(vel):
+            qvel[va + k] = name + suffix
+    return qpos, qvel
+
+
+def actuator_names(model: mujoco.MjModel) -> list[str]:
+    """The actuators' names, ``[nu]`` (``a<j>`` for an unnamed one)."""
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, j) or f"a{j}"
+            for j in range(model.nu)]
+
+
+def body_names(model: mujoco.MjModel) -> list[str]:
+    """The bodies' names, ``[nbody]`` (``body<b>`` for an unnamed one)."""
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+            for b in range(model.nbody)]
+
+
 def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     """Map each named sensor to its slice of ``sensordata``."""
     out = {}
@@ -134,6 +173,21 @@ def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
         adr, dim = int(model.sensor_adr[i]), int(model.sensor_dim[i])
         out[name or f"sensor{i}"] = slice(adr, adr + dim)
     return out
+
+
+_scratch = threading.local()
+
+
+def _scratch_data(model: mujoco.MjModel) -> mujoco.MjData:
+    """An MjData of ``model`` for this thread, made once and reset to its defaults at
+    every call (as a new one would be: the solver's warm start included), so a
+    reset (every episode start, with every slot busy) need not allocate one."""
+    cached = getattr(_scratch, "pair", None)
+    if cached is None or cached[0] is not model:
+        cached = _scratch.pair = (model, mujoco.MjData(model))
+    else:
+        mujoco.mj_resetData(model, cached[1])
+    return cached[1]
 
 
 def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, step: int,
@@ -147,7 +201,7 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
     qpos = np.asarray(qpos, dtype=np.float64)
     qvel = np.asarray(qvel, dtype=np.float64)
     n = qpos.shape[0]
-    data = mujoco.MjData(model)
+    data = _scratch_data(model)
     sensordata = np.zeros((n, model.nsensordata))
     for i in range(n):
         m = model if models is None else models[i]

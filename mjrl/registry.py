@@ -126,7 +126,7 @@ def _discover() -> None:
         try:
             obj = ep.load()
             classes = [obj] if isinstance(obj, type) else list(obj())
-        except Exception as exc:  # a broken plugin must not break the others
+        except (Exception, SystemExit) as exc:  # a broken plugin must not break the others
             _broken[ep.name] = f"{source} failed to load: {_one_line(exc)}"
             continue
         for cls in classes:
@@ -159,6 +159,9 @@ def load_task_file(path: str | Path) -> list[str]:
     defines no task, or reuses a name already taken.
     """
     _discover()
+    if "\x00" in str(path):
+        raise PluginError(f"task file {str(path)!r} is not a file name: it contains a NUL "
+                          "character")
     path = Path(path).expanduser().resolve()
     if path in _files:
         return list(_files[path])
@@ -174,7 +177,7 @@ def load_task_file(path: str | Path) -> list[str]:
     sys.modules[module_name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # sys.exit() in the file is its failure too
         sys.modules.pop(module_name, None)
         raise PluginError(f"task file {path} failed to import: {_one_line(exc)}") from None
     classes = [obj for _, obj in inspect.getmembers(module, inspect.isclass)
@@ -215,6 +218,17 @@ def source_of(name: str) -> str:
     _discover()
     entry = _registry.get(name)
     return entry.source if entry else "unknown"
+
+
+def task_class(name: str, task_file: str | Path | None = None) -> type[Task] | None:
+    """The class registered under ``name`` (after loading ``task_file``, if given),
+    without making the task; None for an adapter name (``gym:...``), a name no task
+    has, or one that two plugins claim (`make` explains those)."""
+    _discover()
+    if task_file:
+        load_task_file(task_file)
+    entry = _registry.get(name)
+    return None if entry is None or name in _contested else entry.cls
 
 
 def make(name: str, *, task_file: str | Path | None = None, options=None,

@@ -18,9 +18,10 @@ episodes in Python.
 
 Stable API (kept backwards-compatible): the class attributes ``name``, ``xml``,
 ``horizon``, ``frame_skip``, ``discount``, ``benchmark``, ``description``,
-``goal_joints``, ``data_fields``, ``data_stage``; the methods ``initial_state``,
-``observe``, ``cost``, ``transition_cost``, ``terminal``; the derived ``model``,
-``dt``, ``act_dim``, ``obs_dim``, ``action_bounds``, ``initial_batch``, ``info``,
+``goal_joints``, ``data_fields``, ``data_stage``, ``defaults``; the methods
+``initial_state``, ``observe``, ``cost``, ``transition_cost``, ``terminal``,
+``observation_names``, ``action_names``; the derived ``model``, ``dt``,
+``act_dim``, ``obs_dim``, ``action_bounds``, ``terminates``, ``initial_batch``, ``info``,
 ``validate`` and ``benchmark_return`` (``benchmark_score``, its former name, still works);
 and the optional hooks ``applied_control`` and ``applied_force`` that
 `BatchSim` calls every control step (the task options in
@@ -49,7 +50,14 @@ import numpy as np
 
 from mjrl import physics_data
 from mjrl.errors import PluginError
-from mjrl.model import State, forward_states, load_model, xml_owner
+from mjrl.model import (
+    State,
+    actuator_names,
+    coordinate_names,
+    forward_states,
+    load_model,
+    xml_owner,
+)
 
 __all__ = ["State", "Task"]  # State is part of the task API; it lives in mjrl.model
 
@@ -75,6 +83,10 @@ class Task:
         goal_joints: names of joints that only hold a goal (e.g. a target
             body on two slide joints, sampled by ``initial_state`` and never
             moved by any force). Process noise leaves them alone.
+        defaults: tuned training defaults, TrainConfig options by name (e.g.
+            ``{"lr": 0.01, "iterations": 30}``), applied as ``tasks/<task>.toml``
+            is for a built-in task; a ``<task>.toml`` beside the class's module
+            overrides them (`mjrl.config.task_default_layers`).
         thread_safe: True (default) when the hooks are pure functions of their
             arguments, as they should be: then the sampler runs blocks of
             episodes on several threads at once (`mjrl.sim` lanes). Set it to
@@ -102,6 +114,7 @@ class Task:
     benchmark: str | None = None
     description: str = ""
     goal_joints: tuple[str, ...] = ()
+    defaults: dict = {}  # read only: a subclass sets its own dict
     thread_safe: bool = True
     data_fields: tuple[str, ...] = ()
     data_stage: str = "new_state"
@@ -170,6 +183,29 @@ class Task:
         """Which episodes have terminated in ``state``, ``[N]`` bool, or None (never)."""
         return None
 
+    @property
+    def terminates(self) -> bool:
+        """Whether episodes can end before H: the task defines ``terminal``."""
+        return type(self).terminal is not Task.terminal
+
+    # --- names, for recordings ----------------------------------------------------
+    def observation_names(self) -> list[str] | None:
+        """Names of the observation's entries, ``obs_dim`` strings (recordings label
+        the observation series with them), or None when the task declares none
+        (recordings then say o0, o1, ...). The default observation (qpos, qvel) is
+        named by its joints: ``qpos[<joint>]``, ``qvel[<joint>]`` (`coordinate_names`).
+        A task that overrides `observe` overrides this too; names inherited from a
+        class before it redefined `observe` are checked by `validate` only if they
+        fit, and a recording uses them only if there is one per entry."""
+        if type(self).observe is not Task.observe:
+            return None
+        qpos, qvel = coordinate_names(self.model)
+        return [f"qpos[{n}]" for n in qpos] + [f"qvel[{n}]" for n in qvel]
+
+    def action_names(self) -> list[str]:
+        """Names of the action's entries, ``act_dim`` strings: the actuators' names."""
+        return actuator_names(self.model)
+
     # --- optional hooks, called by BatchSim every control step ------------------
     def applied_control(self, action: np.ndarray) -> np.ndarray:
         """The control ``[N, nu]`` the actuators receive for the policy's ``action``.
@@ -186,8 +222,37 @@ class Task:
     # --- helpers ---------------------------------------------------------------
     def initial_batch(self, rng: np.random.Generator, n: int) -> State:
         """Sample initial states and run the forward pass once: a ready `State`."""
-        qpos, qvel = self.initial_state(rng, n)
+        qpos, qvel = self.checked_initial_state(rng, n)
         return forward_states(self.model, qpos, qvel, step=0, data_fields=self.data_fields)
+
+    def checked_initial_state(self, rng: np.random.Generator, n: int
+                              ) -> tuple[np.ndarray, np.ndarray]:
+        """`initial_state` held to the contract for this ``n`` (training asks for one
+        episode at a time, validation for two): ``qpos [n, nq]`` and ``qvel [n, nv]``,
+        finite. A fault, or an exception inside it, is a `PluginError` naming the task."""
+        try:
+            qpos, qvel = self.initial_state(rng, n)
+        except PluginError:
+            raise
+        except Exception as exc:
+            raise PluginError(f"task {self.name!r}: initial_state() raised "
+                              f"{type(exc).__name__}: {exc} (for {n} episodes)") from None
+        m = self.model
+        out = []
+        for what, arr, shape in (("qpos", qpos, (n, m.nq)), ("qvel", qvel, (n, m.nv))):
+            try:
+                arr = np.asarray(arr, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise PluginError(f"task {self.name!r}: initial_state() returned {what} of "
+                                  f"type {type(arr).__name__}, not a numeric array") from None
+            if arr.shape != shape:
+                raise PluginError(f"task {self.name!r}: initial_state() returned {what} of "
+                                  f"shape {arr.shape}, expected {shape}")
+            if not np.isfinite(arr).all():
+                raise PluginError(f"task {self.name!r}: initial_state() returned non-finite "
+                                  f"{what}")
+            out.append(arr)
+        return out[0], out[1]
 
     def benchmark_return(self, episode_cost: np.ndarray, episode_length: np.ndarray):
         """The mirrored benchmark's return of each episode, ``[N]``, or None.
@@ -262,13 +327,7 @@ class Task:
         if self.data_fields:
             physics_data.check(self)
         rng = np.random.default_rng(0)
-        qpos, qvel = call("initial_state()", self.initial_state, rng, n)
-        for what, arr, shape in (("qpos", qpos, (n, m.nq)), ("qvel", qvel, (n, m.nv))):
-            arr = np.asarray(arr)
-            if arr.shape != shape:
-                fail(f"initial_state() returned {what} of shape {arr.shape}, expected {shape}")
-            if not np.isfinite(arr).all():
-                fail(f"initial_state() returned non-finite {what}")
+        self.checked_initial_state(rng, n)
         state = call("initial_batch()", self.initial_batch, np.random.default_rng(0), n)
         obs = self._check_array("observe()", call("observe()", self.observe, state), None, n)
         low, high = self.action_bounds
@@ -284,7 +343,21 @@ class Task:
             fail(f"terminal() returned shape {np.shape(done)}, expected ({n},) or None")
         self._check_array("observe()", call("observe()", self.observe, next_state),
                           obs.shape, n)
+        names = call("observation_names()", self.observation_names)
+        if names is not None and not self._names_predate_observe() and (
+                len(names) != obs.shape[1] or not all(isinstance(x, str) for x in names)):
+            fail(f"observation_names() gave {len(names)} entries for an observation of "
+                 f"size {obs.shape[1]}; give one string per entry, or None")
         return self
+
+    def _names_predate_observe(self) -> bool:
+        """Whether `observation_names` comes from a base class of the class that defines
+        `observe`: names declared for an observation a subclass then redefined. They
+        are not checked (a recording whose names do not fit says o0, o1, ...)."""
+        mro = type(self).__mro__
+        observe = next(c for c in mro if "observe" in vars(c))
+        names = next(c for c in mro if "observation_names" in vars(c))
+        return observe is not names and issubclass(observe, names)
 
     def _check_array(self, what: str, value, shape: tuple | None, n: int) -> np.ndarray:
         try:

@@ -33,7 +33,8 @@ HOVER_FILE = "examples/plugin_example/mjrl_hover/__init__.py"
 
 @dataclass(frozen=True)
 class Run:
-    """Run ``command`` (placeholders: {run}, {rrd}, {out}) in the workspace.
+    """Run ``command`` (placeholders: {run}, {rrd}, {hc}: the half-cheetah run, {out})
+    in the workspace.
 
     ``process``: in a fresh interpreter, for commands that leave global state behind
     (a task file's registration, a Ray cluster); else in this process."""
@@ -73,6 +74,12 @@ COMMANDS = {
     "mjrl train --record-every 20": Run(f"mjrl train --record-every 1 {TRAIN}"),
     "mjrl record runs/cartpole-swingup-<timestamp> --episodes 5 --out best.rrd":
         Run("mjrl record {run} --episodes 2 --out {out}.rrd"),
+    "mjrl export runs/half-cheetah-<timestamp> --format onnx":
+        Run("mjrl export {hc} --format onnx --out {out}.onnx"),
+    "mjrl export runs/half-cheetah-<timestamp> --format torchscript":
+        Run("mjrl export {hc} --format torchscript --out {out}.pt"),
+    "mjrl plot runs/compare/* --out curves.png":  # the shell's glob: the two tiny runs
+        Run("mjrl plot {run} {hc} --out {out}.png"),
     "mjrl replay best.rrd": Skip("opens the rerun viewer: needs a display"),
     "mjrl replay best.rrd --screenshot shot.png --step 120":  # the tiny run has 20 steps
         Run("mjrl replay {rrd} --screenshot {out}.png --step 10"),
@@ -107,6 +114,8 @@ PYTHON = {
         [("iterations=50", "iterations=2, batch_episodes=2, horizon=20, eval_episodes=1, "
                            "record_episodes=1, threads=1")],
     'env = gymnasium.make("mjrl/cartpole-swingup-v0")': [],
+    'policy = mjrl.load_policy("runs/half-cheetah-<timestamp>")':
+        [("runs/half-cheetah-<timestamp>", "runs/half-cheetah-tiny")],
 }
 
 
@@ -145,8 +154,9 @@ def test_every_readme_command_is_covered_and_every_entry_is_used():
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory):
     """A working directory as a user's checkout would have it: the repository's
-    examples/ and bench/, a config file, and a tiny trained default run (standing in
-    for runs/cartpole-swingup-<timestamp>) with its recording."""
+    examples/ and bench/, a config file, a tiny trained default run (standing in
+    for runs/cartpole-swingup-<timestamp>) with its recording, and a tiny half-cheetah
+    run (for runs/half-cheetah-<timestamp>)."""
     home = tmp_path_factory.mktemp("readme")
     for name in ("examples", "bench"):
         (home / name).symlink_to(ROOT / name)
@@ -155,6 +165,8 @@ def workspace(tmp_path_factory):
     os.chdir(home)
     try:
         assert cli.main(["train", *TINY.split(), "--out", "runs/cartpole-swingup-tiny"]) == 0
+        assert cli.main(["train", "half-cheetah", *TINY.split(), "--record-episodes", "0",
+                         "--out", "runs/half-cheetah-tiny"]) == 0
     finally:
         os.chdir(cwd)
     return home
@@ -184,7 +196,8 @@ def test_readme_command_runs(command, workspace, tmp_path, monkeypatch, capfd):
     if isinstance(how, Skip):
         pytest.skip(how.reason)
     run = workspace / "runs" / "cartpole-swingup-tiny"
-    text = how.command.format(run=run, rrd=run / "episodes.rrd", out=tmp_path / "out")
+    text = how.command.format(run=run, rrd=run / "episodes.rrd", out=tmp_path / "out",
+                              hc=workspace / "runs" / "half-cheetah-tiny")
     argv = shlex.split(text)
     monkeypatch.chdir(workspace)
     if how.process:

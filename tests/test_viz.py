@@ -185,6 +185,11 @@ def test_episodes_round_trip_frames_positions_labels_blueprint(tmp_path):
         assert np.allclose(series["cumulative_cost"][H - 1][0], cost.sum(), atol=1e-4)
         assert np.allclose(series["action"][5], traj.act[5, e].numpy(), atol=1e-6)
         assert np.allclose(series["observation"][5], traj.raw_obs[5, e].numpy(), atol=1e-6)
+        # the series are named: the actuators, and the task's observation names
+        for name, want in (("action", ["push"]), ("observation", task.observation_names())):
+            got = readback.read_component(path, f"{root}/{name}", "SeriesLines:names")[None]
+            assert list(got) == want, name
+        assert task.observation_names()[:2] == ["qpos[slider]", "cos qpos[hinge]"]
 
         label = {k: readback.read_component(path, root, k)[None][0]
                  for k in ("iteration", "episode", "total_cost", "length")}
@@ -367,3 +372,33 @@ def test_benchmark_return_is_recorded_where_the_task_offers_one(tmp_path):
         curve = readback.read_component(path, "/training/score/score_mean", "Scalars:scalars",
                                         "iteration")
         assert {k: float(v[0]) for k, v in curve.items()} == {1: 95.0}
+
+
+def test_a_floor_reaches_as_far_as_the_episode_goes(tmp_path):
+    """A plane is infinite for MuJoCo: drawn at its own size, or further when the bodies
+    run beyond it (half-cheetah's floor is 40 m, a trained cheetah runs 200 m)."""
+    m = mujoco.MjModel.from_xml_string(ALL_GEOMS)
+    far = np.zeros((3, 1, 3))
+    far[-1, 0] = [30.0, 40.0, 0.0]  # 50 m from the floor's centre at the origin
+    for trajectory, half in ((None, [2, 3, 0]), (far, [55, 55, 0])):
+        path = tmp_path / f"floor{half[0]}.rrd"
+        rec = rr.RecordingStream("mjrl-test", recording_id="floor")
+        rec.save(str(path))
+        log_scene(rec, m, "world", trajectory)
+        rec.disconnect()
+        rows = readback.read_component(path, "/world/world/floor", "Boxes3D:half_sizes")
+        assert np.allclose(rows[None], half)
+
+
+def test_a_textured_floor_takes_its_textures_mean_color():
+    """dm_control's floor: material "grid" (rgba 1) over a checker of (.1 .2 .3) and
+    (.2 .3 .4): drawn in the checker's mean, not white."""
+    from mjrl import registry
+    from mjrl.viz.scene import geom_color
+
+    m = registry.make("dmc-walker-walk").model
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    np.testing.assert_allclose(geom_color(m, floor)[:3], [0.15, 0.25, 0.35], atol=0.01)
+    cheetah = registry.make("half-cheetah").model  # the geom's own rgba wins
+    floor = mujoco.mj_name2id(cheetah, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    np.testing.assert_allclose(geom_color(cheetah, floor), [0.8, 0.9, 0.8, 1.0])

@@ -16,12 +16,15 @@ Conventions bridged here:
   (radius, half-length)``. A rerun ``Capsules3D`` starts at its origin and
   runs ``length`` along +z, so it is shifted by ``-half-length``; a rerun
   ``Cylinders3D`` is centred like MuJoCo's.
-* Box, ellipsoid and plane sizes are half-sizes in both. A plane of size 0
-  (infinite in MuJoCo) is drawn 10 m wide; planes get a line grid so motion
-  over them is visible.
+* Box, ellipsoid and plane sizes are half-sizes in both. A plane is infinite
+  for MuJoCo's collisions, whatever its size: it is drawn at its own size (10 m
+  for size 0) or, when the episode's bodies go further from its centre, as far
+  as they go and a margin beyond (`log_scene`'s ``reach``), so a runner never
+  leaves the floor it runs on. Planes get a line grid, its spacing set by the
+  plane's own size, so motion over them is visible.
 * Colors follow MuJoCo's rule: a geom's ``rgba`` wins when it differs from the
-  default (0.5, 0.5, 0.5, 1); otherwise its material's ``rgba`` is used.
-  Textures are not drawn.
+  default (0.5, 0.5, 0.5, 1); otherwise its material's ``rgba`` is used, tinted
+  by the mean color of the material's texture (textures are not drawn).
 * Only the geoms MuJoCo shows by default are drawn: groups 0-2, alpha > 0.
 """
 
@@ -58,12 +61,30 @@ def geom_name(model: mujoco.MjModel, g: int) -> str:
 
 
 def geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
-    """RGBA in [0, 1] of geom ``g`` (float32 ``[4]``), by MuJoCo's precedence rule."""
+    """RGBA in [0, 1] of geom ``g`` (float32 ``[4]``), by MuJoCo's precedence rule; a
+    material's texture, not drawn, tints it by its mean color (`texture_mean`)."""
     rgba = np.asarray(model.geom_rgba[g], dtype=np.float32)
     mat = int(model.geom_matid[g])
     if mat >= 0 and np.allclose(rgba, DEFAULT_RGBA):
-        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float32)
+        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float32).copy()
+        rgba[:3] *= texture_mean(model, mat)
     return np.clip(rgba, 0.0, 1.0)
+
+
+def texture_mean(model: mujoco.MjModel, mat: int) -> np.ndarray:
+    """The mean RGB in [0, 1] of material ``mat``'s color texture (ones without one):
+    MuJoCo multiplies the material's rgba by the texture, so a checkered floor
+    drawn without its texture takes its average color."""
+    tex = int(np.atleast_1d(model.mat_texid[mat])[int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
+    if tex < 0:
+        return np.ones(3, dtype=np.float32)
+    channels = int(model.tex_nchannel[tex])
+    size = int(model.tex_width[tex]) * int(model.tex_height[tex]) * channels
+    adr = int(model.tex_adr[tex])
+    data = np.asarray(model.tex_data[adr:adr + size]).reshape(-1, channels)
+    if channels < 3:
+        return np.full(3, float(data[:, 0].mean()) / 255, dtype=np.float32)
+    return (data[:, :3].mean(0) / 255).astype(np.float32)
 
 
 def is_visible(model: mujoco.MjModel, g: int) -> bool:
@@ -96,9 +117,10 @@ def _mesh(model: mujoco.MjModel, g: int, color: np.ndarray) -> rr.Mesh3D:
     )
 
 
-def _grid(hx: float, hy: float, color: np.ndarray) -> rr.LineStrips3D:
-    """Grid lines on a plane of half-sizes (hx, hy), about 1 mm above it."""
-    spacing = max(0.25, float(np.ceil(max(hx, hy) / 40.0 * 4) / 4))
+def _grid(hx: float, hy: float, color: np.ndarray, size: float) -> rr.LineStrips3D:
+    """Grid lines on a plane of half-sizes (hx, hy), about 1 mm above it, spaced
+    for a plane of half-size ``size`` (the model's own)."""
+    spacing = max(0.25, float(np.ceil(size / 40.0 * 4) / 4))
     xs = np.arange(-np.floor(hx / spacing), np.floor(hx / spacing) + 1) * spacing
     ys = np.arange(-np.floor(hy / spacing), np.floor(hy / spacing) + 1) * spacing
     z = 1e-3
@@ -107,15 +129,22 @@ def _grid(hx: float, hy: float, color: np.ndarray) -> rr.LineStrips3D:
     return rr.LineStrips3D(strips, colors=[[*line, 1.0]], radii=0.004 * spacing)
 
 
-def geom_archetypes(model: mujoco.MjModel, g: int) -> list:
-    """Rerun archetypes drawing geom ``g`` in its own frame ([] if not drawable)."""
+PLANE_MARGIN = 5.0  # metres of floor drawn beyond the furthest a body goes
+
+
+def geom_archetypes(model: mujoco.MjModel, g: int, reach: float = 0.0) -> list:
+    """Rerun archetypes drawing geom ``g`` in its own frame ([] if not drawable). A
+    plane is drawn at least ``reach`` + `PLANE_MARGIN` from its centre each way."""
     t, s, c = model.geom_type[g], model.geom_size[g], geom_color(model, g)
     colors = [c]
     if t == G.mjGEOM_PLANE:
         hx = float(s[0]) or INFINITE_PLANE_HALF_SIZE
         hy = float(s[1]) or INFINITE_PLANE_HALF_SIZE
+        own = max(hx, hy)
+        if reach > 0:
+            hx, hy = max(hx, reach + PLANE_MARGIN), max(hy, reach + PLANE_MARGIN)
         return [rr.Boxes3D(half_sizes=[[hx, hy, 0.0]], colors=colors, fill_mode="solid"),
-                _grid(hx, hy, c)]
+                _grid(hx, hy, c, own)]
     if t == G.mjGEOM_BOX:
         return [rr.Boxes3D(half_sizes=[s], colors=colors, fill_mode="solid")]
     if t == G.mjGEOM_SPHERE:
@@ -140,19 +169,33 @@ def static_body_poses(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return data.xpos.copy(), data.xquat.copy()
 
 
-def log_scene(recording: rr.RecordingStream, model: mujoco.MjModel, root: str) -> list[int]:
+def plane_reach(model: mujoco.MjModel, g: int, xpos: np.ndarray | None) -> float:
+    """How far from plane ``g``'s centre the bodies at ``xpos [T, B, 3]`` go (0: none)."""
+    if xpos is None or not np.size(xpos):
+        return 0.0
+    xpos_g, _ = static_body_poses(model)
+    centre = xpos_g[int(model.geom_bodyid[g])] + model.geom_pos[g]
+    return float(np.max(np.linalg.norm(np.asarray(xpos, dtype=np.float64) - centre, axis=-1)))
+
+
+def log_scene(recording: rr.RecordingStream, model: mujoco.MjModel, root: str,
+              trajectory: np.ndarray | None = None) -> list[int]:
     """Log every drawable geom once, as static data, under ``root``.
 
     Bodies that never move get their static world pose here too. Returns the
     ids of the moving bodies that have something drawn: the caller logs their
-    poses per step at ``<root>/<body_name>``.
+    poses per step at ``<root>/<body_name>``. ``trajectory`` (``[T, B, 3]``, the
+    moving bodies' positions over the episode) makes the planes reach as far as
+    they go.
     """
     recording.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     moving = set(moving_bodies(model))
     xpos, xquat = static_body_poses(model)
     posed, drawn = set(), set()
     for g in range(model.ngeom):
-        archetypes = geom_archetypes(model, g) if is_visible(model, g) else []
+        plane = model.geom_type[g] == G.mjGEOM_PLANE
+        reach = plane_reach(model, g, trajectory) if plane else 0.0
+        archetypes = geom_archetypes(model, g, reach) if is_visible(model, g) else []
         if not archetypes:
             continue
         b = int(model.geom_bodyid[g])

@@ -147,10 +147,12 @@ def _pack(streams: list[_Streams], task, H: int, normalize) -> Trajectories:
         c = st.cost[tt, ss]
         ok = np.abs(c) <= FLOAT32_MAX  # NaN, inf and beyond float32 are not
         if not ok.all():
-            value = c[np.flatnonzero(~ok)[0]]
+            bad = np.flatnonzero(~ok)[0]
+            value = c[bad]
             what = ("non-finite values" if not np.isfinite(value)
                     else "values beyond float32's range")
-            raise PluginError(f"task {task.name!r}: cost() returned {what} ({value:g})")
+            raise PluginError(f"task {task.name!r}: cost() returned {what} ({value:g} at "
+                              f"control step {tt[bad]})")
         cost[rows, cols] = c
         mask[rows, cols] = 1.0
         raw_obs[rows, cols] = st.raw_obs[tt, ss]
@@ -203,7 +205,8 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
     start, noise = seeds.episodes(task, global_slots, k, H)
     state = sim.set_state(start)
     cost_name = _cost_name(task)
-    # The task hook being called and the batch step it is at, for a fault's message:
+    # The task hook being called and the control step of the batch it is at (every
+    # slot steps once per batch step), for a fault's message:
     # a hook that raises is the plugin's fault, like one returning the wrong shape.
     hook, at = "observe()", 0
     try:
@@ -264,7 +267,7 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
         if hook is None:
             raise
         raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
-                          f"{' '.join(str(exc).split())} (at batch step {at})") from None
+                          f"{' '.join(str(exc).split())} (at control step {at})") from None
     if stop is not None and stop.is_set():
         return None  # another lane failed: run_lanes raises its error
     live = np.flatnonzero(length > 0)  # still running at T: cut by the budget

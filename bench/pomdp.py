@@ -133,7 +133,9 @@ def table(runs: dict[str, list[dict]], variant_list: list[dict], command: str, t
 
 def plot(runs: dict[str, list[dict]], variant_list: list[dict], task: str, path: Path) -> None:
     """One panel per partial observation model, each with the full-state reference."""
-    plt = learning._pyplot()
+    from mjrl.viz import plots
+
+    plt = plots.pyplot()
     conditions = [c for c in dict.fromkeys(v["condition"] for v in variant_list)
                   if c != REFERENCE]
     fig, axes = plt.subplots(1, len(conditions), figsize=(6 * len(conditions), 4), dpi=100,

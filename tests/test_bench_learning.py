@@ -34,7 +34,7 @@ def test_learning_bench_writes_table_curves_and_json(tmp_path, capsys):
                       for section in text.split("## ")[1:3])
     assert [r.split("|")[1].strip() for r in mirrors] == ["dmc-pendulum-swingup"]
     assert [r.split("|")[1].strip() for r in costs] == ["pendulum-swingup"]
-    assert "CleanRL" not in mirrors[0] and "report what it reaches" in mirrors[0]
+    assert learning.ANCHORS["dmc-pendulum-swingup"] in mirrors[0]
     # score IQM [95% CI] and the worst seed come from the seeds' final scores
     final = [r["curve"][-1]["score_mean"] for r in runs["dmc-pendulum-swingup"]]
     cells = [c.strip() for c in mirrors[0].split("|")]

@@ -191,3 +191,16 @@ def test_update_cost_times_the_npg_step_and_the_fit(capsys):
     out = update_cost.main(["--task", "hopper", "--repeats", "1", "--threads", "1"])
     assert len(out["npg"]) == len(out["fit"]) == 1 and out["npg"][0] > 0
     assert "(slots)" in capsys.readouterr().out
+
+
+def test_profile_sampling_reports_the_batch_and_its_functions(capsys):
+    """bench/profile_sampling.py profiles one batch of the task's tuned defaults: the
+    batch it sampled and the functions by their own time; an unknown task is one line."""
+    import profile_sampling
+
+    assert profile_sampling.main(["--task", "pendulum-swingup", "--top", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "pendulum-swingup: sampling episodes" in out and "env steps" in out
+    assert "tottime" in out
+    assert user_error_exit("profile_sampling", profile_sampling.main, ["--task", "nope"]) == 2
+    assert "unknown task 'nope'" in capsys.readouterr().err

@@ -189,10 +189,9 @@ def _run(actor, sim, normalize, state, out: dict, H: int,
     except PluginError:
         raise
     except Exception as exc:
-        if hook is None:
+        if hook is None:  # not inside a task hook: not the plugin's fault
             raise
-        raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
-                          f"{' '.join(str(exc).split())} (at control step {at})") from None
+        raise hook_fault(task, hook, at, exc) from None
     if record_qpos:
         qpos[steps] = state.qpos
     time[steps] = state.time
@@ -250,6 +249,13 @@ def _observe(task, state, n: int, obs_dim: int, h: int) -> np.ndarray:
         raise PluginError(f"task {task.name!r}: observe() returned {what} "
                           f"(at control step {h})")
     return o
+
+
+def hook_fault(task, hook: str, at: int, exc: Exception) -> PluginError:
+    """The plugin's error for an exception raised inside task hook ``hook`` at control
+    step ``at``: one line naming the task, the hook, the exception and the step."""
+    return PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
+                       f"{' '.join(str(exc).split())} (at control step {at})")
 
 
 def _checked(name: str, value, shape: tuple, what: str, h: int) -> np.ndarray:

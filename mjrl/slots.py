@@ -35,6 +35,7 @@ from mjrl.rollout import (
     _normalizer_fn,
     _observe,
     _terminal,
+    hook_fault,
     sample_seeded,
     torch_threads,
 )
@@ -264,10 +265,9 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
     except PluginError:
         raise
     except Exception as exc:
-        if hook is None:
+        if hook is None:  # not inside a task hook: not the plugin's fault
             raise
-        raise PluginError(f"task {task.name!r}: {hook} raised {type(exc).__name__}: "
-                          f"{' '.join(str(exc).split())} (at control step {at})") from None
+        raise hook_fault(task, hook, at, exc) from None
     if stop is not None and stop.is_set():
         return None  # another lane failed: run_lanes raises its error
     live = np.flatnonzero(length > 0)  # still running at T: cut by the budget

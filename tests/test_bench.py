@@ -136,7 +136,10 @@ def test_the_competitor_table_measures_with_and_without_a_busy_process(capsys):
 
 
 def test_the_terminating_task_table_compares_held_and_simulated_on_episodes(capsys):
-    out = throughput.ended_table([8], 1, repeats=1, seconds=0.02)
+    # ~0.2 s per method: long enough a horizon (rate x seconds / N, at least 10) that
+    # some untrained episodes end on any machine; at 0.02 s a quick calibration could
+    # give 10 steps, which every episode survives
+    out = throughput.ended_table([8], 1, repeats=1, seconds=0.2)
     assert [(r["task"], r["n"], r["lanes"]) for r in out] == [
         ("inverted-pendulum-bench", 8, 1), ("hopper", 8, 1)]
     for row in out:

@@ -198,8 +198,11 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         overrides["task"] = args.task_name
     if getattr(args, "task_option", None):
         overrides["task_options"] = args.task_option
-    task_file = overrides.get("task_file") or data.get("task_file") or ""
-    task = overrides.get("task") or data.get("task")
+    # the file's task and task_file choose the defaults below, so they are checked first
+    given = {f.name: coerce(f, data[f.name], origin=str(args.config))
+             for f in fields(TrainConfig) if f.name in ("task", "task_file") and f.name in data}
+    task_file = overrides.get("task_file") or given.get("task_file") or ""
+    task = overrides.get("task") or given.get("task")
     if task_file and not task:  # the file's only task, whose tuned defaults apply
         task = overrides["task"] = _only_task(task_file)
     task = str(task or TrainConfig().task)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import mjrl.tasks.pendulum
@@ -199,6 +199,8 @@ plausible_lines = st.lists(st.sampled_from([f for f in dataclasses.fields(TrainC
 
 @END_TO_END
 @given(plausible_lines, st.lists(toml_line, max_size=1), st.booleans())
+@example([], ["task_file = 1"], False)  # once a TypeError from pathlib
+@example([], ['task = ["a"]'], True)
 def test_config_files_given_to_the_command_train_or_fail_in_one_line(lines, junk, table):
     path = _TMP / "given.toml"
     text = ("[train]\n" if table else "") + "\n".join(lines + junk)

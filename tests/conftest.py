@@ -5,8 +5,17 @@ import sys
 import mujoco
 import pytest
 import torch
+from hypothesis import settings
 
 torch.set_num_threads(1)
+
+# CI (CI=true) checks the same property-test examples on every run, so that a clean
+# clone's verdict does not depend on which inputs hypothesis happened to draw; anywhere
+# else each run draws new ones and so keeps searching (a found failure is pinned with
+# @example). `pytest --hypothesis-seed=N` replays run N's draws.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI") == "true":
+    settings.load_profile("ci")
 
 
 @pytest.fixture

@@ -206,6 +206,55 @@ def test_belief_filter_reproduces_the_notes_sequence():
         np.testing.assert_allclose(got, want, atol=1e-12)
 
 
+def _belief_groups(batch, h):
+    """Episodes grouped by their history up to step h, (o_0..o_h, a_0..a_{h-1}):
+    {history: column indices}."""
+    keys = np.concatenate([batch.observation[:h + 1], batch.act[:h]], 0).T
+    unique, which = np.unique(keys, axis=0, return_inverse=True)
+    return {tuple(k): np.flatnonzero(which.ravel() == i) for i, k in enumerate(unique)}
+
+
+def _belief_z(model, batch, h, filtered: bool, min_count: int = 1000) -> float:
+    """The largest z of (frequency of each true state - the belief) over the histories
+    up to step h seen at least min_count times. The belief is the one the sampler
+    filtered and the policy acted on, or with filtered False the prediction before the
+    update on o_h (`belief_predict` of step h-1's belief), which a working check rejects."""
+    worst = 0.0
+    for key, cols in _belief_groups(batch, h).items():
+        if len(cols) < min_count:
+            continue
+        beliefs = batch.inputs[h, cols]  # [m, S]: one belief per history
+        np.testing.assert_allclose(beliefs, beliefs[:1].repeat(len(cols), 0), atol=1e-12)
+        b = (beliefs[0] if filtered else
+             tb.belief_predict(model, batch.inputs[h - 1, cols[0]], key[2 * h]))
+        freq = np.bincount(batch.state[h, cols], minlength=model.n_states) / len(cols)
+        sd = np.sqrt(np.maximum(b * (1 - b), 1e-12) / len(cols))
+        worst = max(worst, float(np.max(np.abs(freq - b) / sd)))
+    return worst
+
+
+def test_sampled_beliefs_are_the_state_distributions_given_the_history():
+    """Monte Carlo: among sampled episodes with the same history of observations and
+    moves, the true state is distributed as the belief the sampler filtered and the
+    policy acted on; the notes' sequence (start 3, L, r, L, l) gives (4/17, 9/17, 4/17)."""
+    model = tb.chain(start_state=3, horizon=3, fail_prob=0.5, observe="lr")
+    theta = np.random.default_rng(3).normal(0.0, 1.0, 10)
+    policy = tb.SoftmaxPolicy.tabular(5, 2, theta, acts_on="belief")
+    batch = tb.sample(model, policy, 100_000, np.random.default_rng(0))
+    for h in range(3):
+        assert _belief_z(model, batch, h, filtered=True) < 5.0
+    # power: the beliefs before the update on the step's observation are rejected
+    assert _belief_z(model, batch, 1, filtered=False) > 10.0
+    l, r = 0, 1
+    notes = _belief_groups(batch, 2)[(l, r, l, tb.L, tb.L)]  # o_0 = l: start 3 shows l or r
+    assert len(notes) > 1000
+    np.testing.assert_allclose(batch.inputs[2, notes[0]], [4 / 17, 9 / 17, 4 / 17, 0, 0],
+                               atol=1e-12)
+    freq = np.bincount(batch.state[2, notes], minlength=5) / len(notes)
+    np.testing.assert_allclose(freq, [4 / 17, 9 / 17, 4 / 17, 0, 0],
+                               atol=5 * math.sqrt(0.25 / len(notes)))
+
+
 def test_belief_update_rejects_an_impossible_observation():
     model = tb.chain(start_state=1, observe="lr")
     with pytest.raises(ValueError, match="probability 0"):

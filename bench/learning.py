@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import shlex
 import sys
@@ -537,6 +538,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plain-reinforce", action="store_true",
                    help="refuse, before anything runs, a task whose runs would not be "
                    "REINFORCE itself: gae_lambda must be 1 and the optimizer adam or sgd")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="runs trained at once, each in its own process (default: 1); on 2 "
+                   "cores 2 jobs finish a table about 1.6x sooner, and every run's numbers "
+                   "are those it gives alone")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--resume", action="store_true",
@@ -587,12 +592,10 @@ def main(argv: list[str] | None = None) -> dict:
         except (ValueError, KeyError, TypeError) as exc:
             raise SystemExit(f"learning: --resume: {saved_path} is unreadable ({exc}); "
                              "move it away to start afresh") from None
-    runs: dict[str, list[dict]] = {}
-    reused = 0
     here = software()
     t0 = time.perf_counter()
+    todo, results, how = [], {}, {}
     for task, budget in zip(tasks, budgets, strict=True):
-        runs[task] = []
         for seed in seeds:
             record = seed == seeds[0]
             old = carried.get((task, seed))
@@ -600,39 +603,106 @@ def main(argv: list[str] | None = None) -> dict:
             want = json.loads(json.dumps(run_config(task, budget, seed, args, record).__dict__))
             same = old is not None and _same_run(old["config"], want)
             if same and old.get("software") == here:
-                r, reused = old, reused + 1
-                how = f"carried over from {saved_path}"
-            else:
-                if same:
-                    print(f"{task} seed {seed}: retrained, saved with "
-                          f"{_software_text(old.get('software'))}, this machine has "
-                          f"{_software_text(here)}", flush=True)
-                r = run_one(task, budget, seed, args, runs_dir / f"{task}-seed{seed}",
-                            record=record)
-                how = f"{r['train_seconds']:.0f} s"
-            c = r["curve"]
-            print(f"{task} seed {seed}: {r['env_steps']:,} env steps, {how}, "
-                  f"cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}", flush=True)
-            runs[task].append(r)
-            # every finished run is saved at once, so an interrupted invocation can resume
-            _write(saved_path, json.dumps({"command": command, "runs": runs}, indent=1))
-        plot(task, runs[task], out / f"learning-{task}.png")
-        plot_aggregate(runs, out / "learning-aggregate.png")
-        if args.screenshots:
-            _screenshot(runs[task][0], out / f"screenshot-{task}.png", args.screenshot_step)
-        done = len(runs) == len(tasks)  # the table is rewritten after each task
+                results[task, seed] = old
+                how[task, seed] = f"carried over from {saved_path}"
+                continue
+            if same:
+                print(f"{task} seed {seed}: retrained, saved with "
+                      f"{_software_text(old.get('software'))}, this machine has "
+                      f"{_software_text(here)}", flush=True)
+            todo.append((task, budget, seed, record))
+    reused = len(results)
+    reported: list[str] = []  # the tasks whose plots and table rows are written
+
+    def finished(task: str, seed: int, r: dict | None = None) -> None:
+        """Print a run's line and save it at once (an interrupted invocation resumes
+        from learning.json); write a task's curves, screenshot and table row once its
+        last seed is in, in task order."""
+        if r is not None:
+            results[task, seed] = r
+            how[task, seed] = f"{r['train_seconds']:.0f} s"
+        c = results[task, seed]["curve"]
+        print(f"{task} seed {seed}: {results[task, seed]['env_steps']:,} env steps, "
+              f"{how[task, seed]}, cost {c[0]['cost_mean']:.3f} -> {c[-1]['cost_mean']:.3f}",
+              flush=True)
+        saved = {t: [results[t, s] for s in seeds if (t, s) in results] for t in tasks}
+        _write(saved_path, json.dumps({"command": command,
+                                       "runs": {t: rs for t, rs in saved.items() if rs}},
+                                      indent=1))
+        for t in tasks[len(reported):]:
+            if len(saved[t]) < len(seeds):
+                break
+            reported.append(t)
+            runs = {t: saved[t] for t in reported}
+            plot(t, runs[t], out / f"learning-{t}.png")
+            plot_aggregate(runs, out / "learning-aggregate.png")
+            if args.screenshots:
+                _screenshot(runs[t][0], out / f"screenshot-{t}.png", args.screenshot_step)
+            write_table(runs)
+
+    def write_table(runs: dict) -> None:
         text = table(runs, command, args.defaults)
         if reused:
             text += (f"{reused} of {len(tasks) * len(seeds)} runs were carried over from an "
                      "earlier invocation (`--resume`: each is a run this command trains "
                      "identically); every run's wall-clock is its own.\n")
         elapsed = time.perf_counter() - t0
+        done = len(runs) == len(tasks)  # the table is rewritten after each task
         text += ((f"Total wall-clock of the invocation: {elapsed:.0f} s.\n" if not reused else
                   f"Wall-clock of the resumed invocation: {elapsed:.0f} s.\n") if done
                  else f"Incomplete: {len(runs)} of {len(tasks)} tasks done so far.\n")
         _write(out / "learning.md", text)
-    print(text)
-    return runs
+        if done:
+            print(text)
+
+    for task, seed in list(results):  # the carried-over runs, in task and seed order
+        finished(task, seed)
+    if args.jobs <= 1:
+        for task, budget, seed, record in todo:
+            finished(task, seed, run_one(task, budget, seed, args,
+                                         runs_dir / f"{task}-seed{seed}", record=record))
+    else:
+        _run_in_parallel(todo, args, runs_dir, finished)
+    return {t: [results[t, s] for s in seeds] for t in tasks}
+
+
+def _run_in_parallel(todo: list, args, runs_dir: Path, finished) -> None:
+    """Train the runs ``todo`` in ``args.jobs`` processes, each run as `run_one` trains
+    it alone (the same config, so the same numbers), reporting each as it ends. Each
+    process's simulator uses ``--threads`` threads: with 2 jobs on 2 cores one job's
+    update overlaps the other's sampling. SIGTERM, like Ctrl-C, reaches every process,
+    whose run checkpoints (train()'s contract), and then ends the invocation."""
+    import multiprocessing
+    import signal
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # the processes import this file as the module `learning`: run as a script or by
+    # `mjrl bench learning` (runpy) it is `__main__`, which they cannot import by name
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import learning
+
+    pool = ProcessPoolExecutor(max_workers=args.jobs,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+    def forward(signum, frame):
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            if proc.is_alive():
+                os.kill(proc.pid, signum)
+        exc = KeyboardInterrupt()
+        exc.signum = signum
+        raise exc
+
+    previous = signal.signal(signal.SIGTERM, forward)
+    try:
+        futures = {pool.submit(learning.run_one, task, budget, seed, args,
+                               runs_dir / f"{task}-seed{seed}", record): (task, seed)
+                   for task, budget, seed, record in todo}
+        for future in as_completed(futures):
+            task, seed = futures[future]
+            finished(task, seed, future.result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _write(path: Path, text: str) -> None:

@@ -271,3 +271,28 @@ def test_defaults_dir_replaces_the_tuned_defaults_and_the_table_names_the_algori
     assert f"its defaults in `{folder}/<task>.toml`" in text
     assert ("| point-mass-reach | REINFORCE: cost-to-go minus an MLP baseline (standardized), "
             "Adam (lr 0.02); discount 0.9 from each step |") in text
+
+
+def test_jobs_train_in_parallel_processes_what_one_job_trains(tmp_path, capsys):
+    """--jobs 2 gives every run the numbers it gives alone, and the same table rows."""
+    common = ["--tasks", "pendulum-swingup,dmc-pendulum-swingup", "--env-steps", "160",
+              "--seeds", "0,1", "--eval-episodes", "2", "--curve-points", "2",
+              "--threads", "1", "--set", "batch_episodes=4", "--set", "horizon=20"]
+    got = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        got[jobs] = learning.main([*common, "--jobs", str(jobs), "--out", str(out),
+                                   "--runs-dir", str(tmp_path / f"runs{jobs}")])
+        saved = json.loads((out / "learning.json").read_text())["runs"]
+        assert {t: [r["seed"] for r in rs] for t, rs in saved.items()} == {
+            "pendulum-swingup": [0, 1], "dmc-pendulum-swingup": [0, 1]}
+    for task in got[1]:
+        for alone, parallel in zip(got[1][task], got[2][task], strict=True):
+            assert parallel["curve"] == alone["curve"]
+            assert Path(parallel["run_dir"]).parent == tmp_path / "runs2"
+    # every cell but the wall-clock, the third
+    rows = {jobs: [ln.split("|")[1:3] + ln.split("|")[4:]
+                   for ln in (tmp_path / f"jobs{jobs}" / "learning.md").read_text().splitlines()
+                   if ln.startswith("| ") and "pendulum" in ln]
+            for jobs in (1, 2)}
+    assert rows[1] == rows[2] and rows[1]

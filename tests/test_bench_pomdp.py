@@ -51,3 +51,33 @@ def test_the_share_of_the_full_state_gain_comes_from_the_iqms():
     rows = pomdp.summary(runs, variant_list)
     assert [r["iqm"] for r in rows] == [50, 180, 70]
     assert [round(r["share"], 4) for r in rows] == [1.0, 0.1333, 0.8667]  # 20/150, 130/150
+
+
+def test_an_interrupt_is_one_line_and_keeps_the_finished_runs(tmp_path, monkeypatch, capsys):
+    import pytest
+
+    from mjrl.errors import TrainingInterrupted
+
+    out = tmp_path / "results"
+    argv = ["--defaults", "none", "--env-steps", "40", "--seeds", "0", "--set",
+            "batch_episodes=4", "--set", "horizon=10", "--eval-episodes", "1",
+            "--curve-points", "1", "--threads", "1", "--out", str(out),
+            "--runs-dir", str(tmp_path / "runs")]
+    real = pomdp.learning.run_one
+    calls = []
+
+    def sigterm_on_the_second_run(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:  # as train() raises it after checkpointing
+            raise TrainingInterrupted(15, tmp_path / "runs" / "v1", 0)
+        return real(*a, **k)
+
+    monkeypatch.setattr(pomdp.learning, "run_one", sigterm_on_the_second_run)
+    with pytest.raises(SystemExit) as stop:
+        pomdp._main(argv)
+    assert stop.value.code == 128 + 15
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pomdp: interrupted by SIGTERM")
+    assert "--resume" in err[0]
+    saved = json.loads((out / "pomdp.json").read_text())
+    assert [r["seed"] for r in saved["runs"]["full state, MLP"]] == [0]

@@ -540,8 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "REINFORCE itself: gae_lambda must be 1 and the optimizer adam or sgd")
     p.add_argument("--jobs", type=int, default=1,
                    help="runs trained at once, each in its own process (default: 1); on 2 "
-                   "cores 2 jobs finish a table about 1.6x sooner, and every run's numbers "
-                   "are those it gives alone")
+                   "cores 2 keeps both busy while a run updates on one thread; every run's "
+                   "numbers are those it gives alone")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config option for every run, repeatable (e.g. lr=0.01)")
     p.add_argument("--resume", action="store_true",

@@ -567,6 +567,8 @@ def main(argv: list[str] | None = None) -> dict:
                          "tasks; give one value or one per task")
     budgets = budgets * len(tasks) if len(budgets) == 1 else budgets
     seeds = _ints(args.seeds, "--seeds")
+    if args.jobs < 1:
+        raise SystemExit(f"learning: --jobs {args.jobs} is invalid: give 1 or more")
     for kv in args.set:
         if "=" not in kv:
             raise SystemExit(f"learning: --set {kv!r} is invalid: give KEY=VALUE")

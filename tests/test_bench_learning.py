@@ -187,6 +187,7 @@ def test_interrupt_is_one_line_and_keeps_finished_runs(tmp_path, monkeypatch, ca
      "would train with natural-gradient REINFORCE"),
     (["--defaults", "nowhere"], "--defaults nowhere: there is no nowhere/point-mass-reach.toml"),
     (["--seeds", "x"], "learning: --seeds 'x' is invalid"),
+    (["--jobs", "0"], "learning: --jobs 0 is invalid: give 1 or more"),
     (["--seeds", "3-x"], "learning: --seeds '3-x' is invalid"),
 ])
 def test_bad_input_is_one_line_and_status_2_before_any_run(extra, says, tmp_path, monkeypatch,

@@ -726,21 +726,27 @@ def _screenshot(run: dict, path: Path, step: int | None) -> None:
               file=sys.stderr)
 
 
-def _main(argv: list[str] | None = None) -> None:
-    """The script's entry: bad input is one line and status 2, an interrupt 128 + signal."""
+def script_exit(name: str, main, argv: list[str] | None, saved: str) -> None:
+    """A bench script's entry (this one's and bench/pomdp.py's): bad input is one line
+    and status 2; an interrupt (Ctrl-C or SIGTERM; train() has checkpointed its run) is
+    one line naming ``saved``, the file holding the finished runs, and 128 + signal."""
     from mjrl.errors import user_error_exit
 
     try:
-        status = user_error_exit("learning", main, argv)
-    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM; train() checkpointed its run
+        status = user_error_exit(name, main, argv)
+    except KeyboardInterrupt as exc:
         import signal
 
         signum = getattr(exc, "signum", signal.SIGINT)
-        print(f"learning: interrupted by {signal.Signals(signum).name}; the finished runs "
-              "are saved in learning.json: continue with the same command and --resume",
+        print(f"{name}: interrupted by {signal.Signals(signum).name}; the finished runs "
+              f"are saved in {saved}: continue with the same command and --resume",
               file=sys.stderr)
         raise SystemExit(128 + signum) from None
     raise SystemExit(status)
+
+
+def _main(argv: list[str] | None = None) -> None:
+    script_exit("learning", main, argv, "learning.json")
 
 
 if __name__ == "__main__":

@@ -260,21 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def _main(argv: list[str] | None = None) -> None:
-    """The script's entry: bad input is one line and status 2, an interrupt one line and
-    128 + signal (train() has checkpointed its run, pomdp.json holds the finished ones)."""
-    from mjrl.errors import user_error_exit
-
-    try:
-        status = user_error_exit("pomdp", main, argv)
-    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM
-        import signal
-
-        signum = getattr(exc, "signum", signal.SIGINT)
-        print(f"pomdp: interrupted by {signal.Signals(signum).name}; the finished runs "
-              "are saved in pomdp.json: continue with the same command and --resume",
-              file=sys.stderr)
-        raise SystemExit(128 + signum) from None
-    raise SystemExit(status)
+    learning.script_exit("pomdp", main, argv, "pomdp.json")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ from __future__ import annotations
 import importlib.resources
 import inspect
 import sys
-import threading
 from dataclasses import dataclass, field
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -175,21 +174,6 @@ def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     return out
 
 
-_scratch = threading.local()
-
-
-def _scratch_data(model: mujoco.MjModel) -> mujoco.MjData:
-    """An MjData of ``model`` for this thread, made once and reset to its defaults at
-    every call (as a new one would be: the solver's warm start included), so a
-    reset (every episode start, with every slot busy) need not allocate one."""
-    cached = getattr(_scratch, "pair", None)
-    if cached is None or cached[0] is not model:
-        cached = _scratch.pair = (model, mujoco.MjData(model))
-    else:
-        mujoco.mj_resetData(model, cached[1])
-    return cached[1]
-
-
 def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, step: int,
                    models: list | None = None, data_fields=()) -> State:
     """Build a `State` from positions and velocities, computing sensors exactly.
@@ -201,7 +185,7 @@ def forward_states(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, st
     qpos = np.asarray(qpos, dtype=np.float64)
     qvel = np.asarray(qvel, dtype=np.float64)
     n = qpos.shape[0]
-    data = _scratch_data(model)
+    data = physics_data.scratch_data(model)
     sensordata = np.zeros((n, model.nsensordata))
     for i in range(n):
         m = model if models is None else models[i]

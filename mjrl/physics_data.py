@@ -78,6 +78,7 @@ The cost per control step is about one substep's physics per episode for
 
 from __future__ import annotations
 
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -177,6 +178,21 @@ def compute_lazy(model: mujoco.MjModel, data: mujoco.MjData, names, after_step: 
         mujoco.mj_subtreeVel(model, data)
 
 
+_scratch = threading.local()
+
+
+def scratch_data(model: mujoco.MjModel) -> mujoco.MjData:
+    """An MjData of ``model`` for this thread, made once and reset to its defaults at
+    every call (as a new one would be: the solver's warm start included), so a
+    reset (every episode start, with every slot busy) need not allocate one."""
+    cached = getattr(_scratch, "pair", None)
+    if cached is None or cached[0] is not model:
+        cached = _scratch.pair = (model, mujoco.MjData(model))
+    else:
+        mujoco.mj_resetData(model, cached[1])
+    return cached[1]
+
+
 def initial_fields(model: mujoco.MjModel, names, qpos: np.ndarray, qvel: np.ndarray,
                    act: np.ndarray | None = None, time: np.ndarray | None = None,
                    models: list | None = None) -> dict[str, np.ndarray]:
@@ -184,7 +200,7 @@ def initial_fields(model: mujoco.MjModel, names, qpos: np.ndarray, qvel: np.ndar
     MjData (episode i on ``models[i]`` if given), ``[n, *shape]`` each."""
     n = len(qpos)
     out = empty_fields(model, names, n)
-    data = mujoco.MjData(model)
+    data = scratch_data(model)
     for i in range(n):
         m = model if models is None else models[i]
         mujoco.mj_resetData(m, data)

@@ -20,6 +20,8 @@ runs in iteration i has its own stream in the same way,
 
 so slot s's episodes depend on nothing but (seed, i, s): not on how many
 slots there are, nor on which lane or Ray actor runs the slot (`SlotSeeds`).
+A slot's episode draws its noise a block of rows at a time as it reaches them
+(`SlotNoise`): the same numbers as the whole draw at reset, for the rows used.
 The natural gradient's Fisher-vector products use a random share of the
 steps drawn from ``SeedSequence(seed, spawn_key=(FISHER_KEY, i))``
 (`fisher_rng`), a function of the iteration, so it needs no checkpointed state.
@@ -44,6 +46,14 @@ def fisher_rng(seed: int, iteration: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(FISHER_KEY, iteration)))
 
 
+def children(seed: int, spawn_key: tuple) -> tuple[np.random.Generator, np.random.Generator]:
+    """Generators of the two children of ``SeedSequence(seed, spawn_key=spawn_key)``,
+    ``(initial-state rng, noise rng)``: what ``spawn(2)`` gives (a child's spawn key is
+    its parent's plus its index), built without the parent."""
+    return (np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*spawn_key, 0))),
+            np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*spawn_key, 1))))
+
+
 def episode_start(task: Task, sequence: np.random.SeedSequence, horizon: int
                   ) -> tuple[State, np.ndarray]:
     """An episode's initial state (``task.initial_batch(rng, 1)``) and its action noise
@@ -52,6 +62,37 @@ def episode_start(task: Task, sequence: np.random.SeedSequence, horizon: int
     state = task.initial_batch(np.random.default_rng(init), 1)
     eps = np.random.default_rng(noise).standard_normal((horizon, task.act_dim), dtype=np.float32)
     return state, eps
+
+
+class SlotNoise:
+    """The action noise of the episodes running in ``n`` slots, drawn ``block`` rows at
+    a time as each episode reaches them.
+
+    A generator's float32 standard normals do not depend on how the draws are split,
+    so the rows are exactly those of drawing each episode's ``[horizon, act_dim]`` at
+    its start (`episode_start`), for the cost of the rows used: an episode that
+    ends after 20 steps draws one block, not ``horizon`` rows.
+    """
+
+    def __init__(self, n: int, act_dim: int, horizon: int, block: int = 64):
+        self.block = min(block, horizon)
+        self._rows = np.empty((n, self.block, act_dim), np.float32)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._slots = np.arange(n)
+
+    def start(self, ids, rngs) -> None:
+        """Slots ``ids`` start episodes whose noise comes from ``rngs``."""
+        for i, rng in zip(ids, rngs, strict=True):
+            self._rngs[i] = rng
+            self._rows[i] = rng.standard_normal(self._rows.shape[1:], dtype=np.float32)
+
+    def at(self, h: np.ndarray) -> np.ndarray:
+        """Row ``h[s]`` of each slot's episode noise, ``[n, act_dim]`` (``h < horizon``)."""
+        j = h % self.block
+        for i in np.flatnonzero((j == 0) & (h > 0)):
+            self._rows[i] = self._rngs[i].standard_normal(self._rows.shape[1:],
+                                                          dtype=np.float32)
+        return self._rows[self._slots, j]
 
 
 def join_states(parts: list[State]) -> State:
@@ -139,6 +180,16 @@ class SlotSeeds:
         starts = [episode_start(task, self.sequence(s, k), horizon)
                   for s, k in zip(slots, ks, strict=True)]
         return join_states([p[0] for p in starts]), np.stack([p[1] for p in starts])
+
+    def starts(self, task: Task, slots, ks) -> tuple[State, list[np.random.Generator]]:
+        """What `episodes` gives, with each episode's noise generator in place of its
+        noise (for `SlotNoise`): the same initial states and, drawn, the same noise."""
+        states, noise = [], []
+        for s, k in zip(slots, ks, strict=True):
+            init, eps = children(self.seed, (SLOT_KEY, self.iteration, int(s), int(k)))
+            states.append(task.initial_batch(init, 1))
+            noise.append(eps)
+        return join_states(states), noise
 
     def sub(self, lo: int, hi: int) -> SlotSeeds:
         """Slots lo..hi of this share (indices relative to ``start``)."""

@@ -39,7 +39,7 @@ from mjrl.rollout import (
     sample_seeded,
     torch_threads,
 )
-from mjrl.seeding import EpisodeSeeds, SlotSeeds
+from mjrl.seeding import EpisodeSeeds, SlotNoise, SlotSeeds
 from mjrl.sim import BatchSim
 from mjrl.trajectories import FLOAT32_MAX, Trajectories
 
@@ -203,7 +203,9 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
     k = np.zeros(n, dtype=np.intp)  # each slot's episode counter
     h = np.zeros(n, dtype=np.intp)  # the step of each slot's current episode
     length = np.zeros(n, dtype=np.intp)  # running steps of the current episode
-    start, noise = seeds.episodes(task, global_slots, k, H)
+    start, rngs = seeds.starts(task, global_slots, k)
+    noise = SlotNoise(n, act_dim, H)
+    noise.start(slots, rngs)
     state = sim.set_state(start)
     cost_name = _cost_name(task)
     # The task hook being called and the control step of the batch it is at (every
@@ -221,7 +223,7 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
             raw_obs[t] = o
             normalize(o, out=obs[t])
             step[t], episode[t] = h, k
-            eps = torch.from_numpy(noise[slots, np.minimum(h, H - 1)])
+            eps = torch.from_numpy(noise.at(h))
             a_np = actor(torch.from_numpy(obs[t]), torch.from_numpy(h.astype(np.int64)),
                          eps).numpy()
             act[t] = a_np
@@ -257,9 +259,9 @@ def _run(policy, sim, normalize, seeds: SlotSeeds, H: int, record_qpos: bool,
                 h[ids] = 0
                 length[ids] = 0
                 if t + 1 < T:
-                    start, fresh = seeds.episodes(task, global_slots[ids], k[ids], H)
+                    start, rngs = seeds.starts(task, global_slots[ids], k[ids])
                     state = sim.start_episodes(ids, start)
-                    noise[ids] = fresh
+                    noise.start(ids, rngs)
             hook, at = "observe()", t + 1
             o = _observe(task, state, n, obs_dim, t + 1)
     except PluginError:

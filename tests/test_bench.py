@@ -207,3 +207,19 @@ def test_profile_sampling_reports_the_batch_and_its_functions(capsys):
     assert "tottime" in out
     assert user_error_exit("profile_sampling", profile_sampling.main, ["--task", "nope"]) == 2
     assert "unknown task 'nope'" in capsys.readouterr().err
+
+
+def test_profile_sampling_times_batches_in_cpu_microseconds_per_env_step(capsys):
+    """--cpu-time R samples R batches of --batch-episodes slots and prints each one's
+    CPU microseconds per env step; a negative count is a usage error."""
+    import profile_sampling
+
+    assert profile_sampling.main(["--task", "hopper", "--batch-episodes", "2",
+                                  "--cpu-time", "2"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "CPU us per env step" in ln]
+    assert len(lines) == 2 and lines[0].startswith("hopper: batch 1, ")
+    assert "2000 env steps" in lines[0]  # 2 slots x 1000 steps
+    assert float(lines[1].split(": ")[-1].split()[0]) > 0
+    with pytest.raises(SystemExit) as exc:
+        profile_sampling.main(["--cpu-time", "-1"])
+    assert exc.value.code == 2

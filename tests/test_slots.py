@@ -16,7 +16,7 @@ from mjrl.normalizer import ObsNormalizer
 from mjrl.policies import GaussianMLP, make_policy
 from mjrl.reinforce import surrogate
 from mjrl.samplers import LocalSampler
-from mjrl.seeding import SlotSeeds
+from mjrl.seeding import SlotNoise, SlotSeeds, episode_start
 from mjrl.sim import BatchSim
 from mjrl.slots import sample_slots
 
@@ -268,6 +268,35 @@ def test_time_varying_and_open_loop_policies_act_at_each_slots_own_step(hopper):
         _, eps = seeds.episodes(hopper, traj.slot.tolist(), ks.tolist(), H)
         eps = torch.from_numpy(eps).transpose(0, 1)  # [H, N, act_dim]
         torch.testing.assert_close(noise[running], eps[running], rtol=1e-4, atol=1e-4)
+
+
+def test_slot_noise_drawn_in_blocks_is_each_episodes_whole_draw(hopper):
+    """`SlotNoise` draws an episode's noise a block at a time as its steps reach
+    it; every row equals that of the episode's whole [H, act_dim] draw
+    (`episode_start`), across block boundaries and restarts."""
+    seeds, horizon, n = SlotSeeds(3, 5, 0, 3), 23, 3
+    noise = SlotNoise(n, hopper.act_dim, horizon, block=4)
+    state, rngs = seeds.starts(hopper, [0, 1, 2], [0, 0, 0])
+    noise.start(range(n), rngs)
+    whole = {s: episode_start(hopper, seeds.sequence(s, 0), horizon) for s in range(n)}
+    for s in range(n):  # the same initial state as episode_start's
+        np.testing.assert_array_equal(state.qpos[s], whole[s][0].qpos[0])
+    k, h = np.zeros(n, int), np.zeros(n, int)
+    lengths = {0: [23], 1: [5, 9, 23], 2: [4, 8, 1, 23]}  # slot 1 restarts mid-block
+    for _ in range(horizon):
+        rows = noise.at(h)
+        for s in range(n):
+            np.testing.assert_array_equal(rows[s], whole[s][1][h[s]])
+        h += 1
+        for s in range(n):
+            if h[s] == lengths[s][k[s]] and h[s] < horizon:
+                k[s] += 1
+                h[s] = 0
+                _, (rng,) = seeds.starts(hopper, [s], [int(k[s])])
+                noise.start([s], [rng])
+                whole[s] = episode_start(hopper, seeds.sequence(s, int(k[s])), horizon)
+        if (h >= horizon).any():
+            break
 
 
 @pytest.mark.parametrize("engine", ["rollout", "batch"])

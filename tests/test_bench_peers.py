@@ -188,8 +188,10 @@ def test_quick_run_measures_every_method_on_both_envs(tmp_path, capsys):
     """Every method trains on both envs; HalfCheetah's threshold is reached by any
     policy (at the first evaluation), Hopper's by none (the run ends at its budget)."""
     path = tmp_path / "peers.json"
-    out = peers.main(["--quick", "--mjrl-set", "batch_episodes=2", "--threshold=-1e9,1e9",
-                      "--json", str(path)])
+    # --max-seconds far above --quick's 60 s: on a loaded machine SB3 A2C's 2,000 steps
+    # took 61 s, and the step budget, not the clock, must end each Hopper run.
+    out = peers.main(["--quick", "--max-seconds", "3600", "--mjrl-set", "batch_episodes=2",
+                      "--threshold=-1e9,1e9", "--json", str(path)])
     runs = {(r["method"], r["env"]): r for r in out["runs"]}
     assert set(runs) == {(m, e) for m in ("mjrl", "ppo", "a2c")
                          for e in ("HalfCheetah-v5", "Hopper-v5")}

@@ -83,7 +83,7 @@ ANCHORS = {
     "gym-reacher": "CleanRL PPO 8M: -4.65 (target >= -5 at 1M)",
     "pusher": "CleanRL PPO 1M: -40.4, 8M: -30.4 (target >= -25 at 1M)",
     "dmc-cartpole-swingup": "CleanRL PPO 1M: 641, 8M: 584; SAC 1M: 839 (target >= 700 "
-                            "within 2M)",
+                            "at 3M)",
     "dmc-pendulum-swingup": "CleanRL PPO 1M: 243, 8M: 465; SAC 1M: 354",
     "dmc-cheetah-run": "CleanRL PPO 1M: 433, 8M: 474; SAC 1M: 730",
     "dmc-walker-stand": "CleanRL PPO 1M: 564, 8M: 454; SAC 1M: 949",

@@ -176,14 +176,15 @@ class SlotSeeds:
 
     def episodes(self, task: Task, slots, ks, horizon: int) -> tuple[State, np.ndarray]:
         """The initial states ``[m]`` and noise ``[m, horizon, act_dim]`` of the
-        episodes (slots[j], ks[j]) (global slot indices), from `episode_start`."""
-        starts = [episode_start(task, self.sequence(s, k), horizon)
-                  for s, k in zip(slots, ks, strict=True)]
-        return join_states([p[0] for p in starts]), np.stack([p[1] for p in starts])
+        episodes (slots[j], ks[j]) (global slot indices), as `episode_start` gives
+        them: `starts` with each episode's noise drawn whole."""
+        states, rngs = self.starts(task, slots, ks)
+        return states, np.stack([rng.standard_normal((horizon, task.act_dim), dtype=np.float32)
+                                 for rng in rngs])
 
     def starts(self, task: Task, slots, ks) -> tuple[State, list[np.random.Generator]]:
-        """What `episodes` gives, with each episode's noise generator in place of its
-        noise (for `SlotNoise`): the same initial states and, drawn, the same noise."""
+        """The initial states ``[m]`` of the episodes (slots[j], ks[j]) and each one's
+        noise generator (for `SlotNoise`), from the children of `sequence`."""
         states, noise = [], []
         for s, k in zip(slots, ks, strict=True):
             init, eps = children(self.seed, (SLOT_KEY, self.iteration, int(s), int(k)))

@@ -223,3 +223,20 @@ def test_profile_sampling_times_batches_in_cpu_microseconds_per_env_step(capsys)
     with pytest.raises(SystemExit) as exc:
         profile_sampling.main(["--cpu-time", "-1"])
     assert exc.value.code == 2
+
+
+def test_physics_fingerprint_repeats_and_tells_trajectories_apart(capsys):
+    """bench/physics_fingerprint.py: one digest per model, equal on a repeat (the run is
+    seeded), different for a different trajectory (more steps); --steps 0 is a usage
+    error."""
+    import physics_fingerprint as pf
+
+    model = pf.TASKS / "hopper.xml"
+    assert pf.fingerprint(model, 20) == pf.fingerprint(model, 20)
+    assert pf.fingerprint(model, 20)[0] != pf.fingerprint(model, 21)[0]
+    assert pf.main(["--steps", "5"]) == 0
+    rows = capsys.readouterr().out.splitlines()[2:]
+    assert [r.split()[0] for r in rows] == pf.MODELS
+    with pytest.raises(SystemExit) as exc:
+        pf.main(["--steps", "0"])
+    assert exc.value.code == 2

@@ -402,3 +402,22 @@ def test_a_textured_floor_takes_its_textures_mean_color():
     cheetah = registry.make("half-cheetah").model  # the geom's own rgba wins
     floor = mujoco.mj_name2id(cheetah, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     np.testing.assert_allclose(geom_color(cheetah, floor), [0.8, 0.9, 0.8, 1.0])
+
+
+@pytest.mark.parametrize("task, flat", [("dmc-reacher-hard", True), ("gym-reacher", True),
+                                        ("swimmer", True), ("dmc-point_mass-easy", True),
+                                        ("half-cheetah", False), ("ant", False),
+                                        ("pusher", False), ("dmc-finger-spin", False)])
+def test_models_that_lie_flat_are_seen_from_above(task, flat):
+    """A side view of a model moving in the x-y plane shows its edge (and, for the
+    dm_control reacher, the wall plane in front of it): such models get an eye
+    above them, the others one at their -y side, near their height."""
+    from mjrl.viz.blueprint import camera, moves_in_xy_plane
+
+    model = registry.make(task).model
+    assert moves_in_xy_plane(model) is flat
+    eye = camera(model)
+    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    rise, back = position[2] - target[2], target[1] - position[1]
+    assert bool(rise > 2 * back) is flat

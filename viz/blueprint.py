@@ -45,8 +45,25 @@ def _tracked_geom(model: mujoco.MjModel, ep: Episode, body: int) -> str:
     return f"{path}/{geom_name(model, geoms[0])}" if geoms else path
 
 
+def moves_in_xy_plane(model: mujoco.MjModel) -> bool:
+    """Whether every joint moves the model parallel to the floor (the reachers, the
+    swimmers, the point mass): hinges about z and slides along x-y only, no free
+    or ball joint. Such a model lies flat, so a side view shows only its edge."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    types = model.jnt_type
+    if model.njnt == 0 or np.any((types == mujoco.mjtJoint.mjJNT_FREE)
+                                 | (types == mujoco.mjtJoint.mjJNT_BALL)):
+        return False
+    z = np.abs(data.xaxis[:, 2])
+    hinge, slide = types == mujoco.mjtJoint.mjJNT_HINGE, types == mujoco.mjtJoint.mjJNT_SLIDE
+    return bool(np.all(z[hinge] > 0.99) and np.all(z[slide] < 0.01))
+
+
 def camera(model: mujoco.MjModel, ep: Episode | None = None) -> rrb.EyeControls3D:
-    """An eye looking at the model from the -y side (MuJoCo's planar models move in x-z).
+    """An eye looking at the model from the -y side (MuJoCo's planar models move in
+    x-z), or from above, tilted towards -y, for a model that moves in the x-y
+    plane (`moves_in_xy_plane`).
 
     It frames the space the model's geoms sweep during the episode. When the
     root body travels further than the model's own size (a runner), the eye
@@ -65,7 +82,8 @@ def camera(model: mujoco.MjModel, ep: Episode | None = None) -> rrb.EyeControls3
             low, high = low0, high0
     center = (low + high) / 2
     half = max(float(np.max(high - low)) / 2, 0.1)
-    eye = center + half * np.array([0.5, -2.4, 0.45])
+    direction = [0.0, -0.8, 1.9] if moves_in_xy_plane(model) else [0.5, -2.4, 0.45]
+    eye = center + half * np.array(direction)
     return rrb.EyeControls3D(position=eye, look_target=center, eye_up=(0, 0, 1), **kw)
 
 

@@ -147,8 +147,10 @@ def check(task) -> tuple[tuple[str, ...], str]:
 
 
 def field_shapes(model: mujoco.MjModel, names) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-    """Shape and dtype of each named MjData field of ``model`` (one episode)."""
-    data = mujoco.MjData(model)
+    """Shape and dtype of each named MjData field of ``model`` (one episode), read off
+    the thread's `scratch_data` (a new MjData of the humanoid costs about 0.5 ms, and
+    every slot restart asks)."""
+    data = scratch_data(model)
     out = {}
     for name in names:
         value = np.asarray(getattr(data, name))

@@ -23,7 +23,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy import stats
 
 
 def iqm(scores) -> float:
@@ -36,7 +35,12 @@ def iqm(scores) -> float:
     x = x[np.isfinite(x)]
     if x.size == 0:
         return float("nan")
-    return float(stats.trim_mean(x, 0.25))
+    # scipy.stats.trim_mean(x, 0.25)'s own arithmetic (the same partition and mean),
+    # without its argument handling, which cost about 0.1 ms per call: the bootstrap
+    # calls this 2000 times per interval
+    low = int(0.25 * x.size)
+    high = x.size - low
+    return float(np.mean(np.partition(x, (low, high - 1))[low:high]))
 
 
 def _as_matrix(scores) -> np.ndarray:
